@@ -1,0 +1,34 @@
+"""Numba kernels of popsim: plain arrays and scalars in, arrays out; nothing above them.
+
+Numba's on-disk cache checks only the timestamp of the file that defines a function, not of the
+files whose functions it compiled in, so an edited helper can leave a stale kernel in the cache.
+The cache directory is therefore keyed by a hash of every kernel source file: any change to any
+kernel module compiles afresh. NUMBA_CACHE_DIR, when set, is respected as is.
+"""
+
+import hashlib
+import os
+import pathlib
+import tempfile
+
+import numba
+
+
+def _cache_dir() -> str:
+    sources = sorted(pathlib.Path(__file__).parent.glob("*.py"))
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()[:16]
+    base = pathlib.Path(os.environ.get("XDG_CACHE_HOME", pathlib.Path.home() / ".cache"))
+    for root in (base / "popsim", pathlib.Path(tempfile.gettempdir()) / "popsim-cache"):
+        path = root / f"numba-{numba.__version__}-{digest}"
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            return str(path)
+        except OSError:
+            continue
+    return ""
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    _dir = _cache_dir()
+    if _dir:
+        numba.config.CACHE_DIR = _dir

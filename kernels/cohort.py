@@ -1,0 +1,46 @@
+"""The parallel driver: one member per loop iteration, prange over members.
+
+Members are independent and each is integrated by the same serial code, so a member's result
+does not depend on the number of threads or on which other members share the call.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from kernels import layout as L
+from kernels.integrate import N_COUNTERS, N_WAVE_COLUMNS, simulate_member
+from kernels.summary import N_SUMMARIES
+
+
+@njit(parallel=True, cache=True)
+def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
+                    error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
+                    max_steps_per_beat, summaries, previous, counters, status, beats, change):
+    """Integrate every column of params[parameter, member] (see simulate_member).
+
+    Outputs, one row per member: summaries and previous (N_SUMMARIES), counters (N_COUNTERS),
+    status, beats, change."""
+    n_members = params.shape[1]
+    for m in prange(n_members):
+        p = np.ascontiguousarray(params[:, m])
+        wave = np.empty((1, N_WAVE_COLUMNS))
+        wave_count = np.zeros(1, dtype=np.int64)
+        st, nb, ch = simulate_member(
+            p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order, rtol,
+            atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat,
+            summaries[m], previous[m], counters[m], False, wave, wave_count)
+        status[m] = st
+        beats[m] = nb
+        change[m] = ch
+
+
+def allocate_outputs(n_members):
+    """Output arrays for simulate_cohort."""
+    return dict(
+        summaries=np.full((n_members, N_SUMMARIES), np.nan),
+        previous=np.full((n_members, N_SUMMARIES), np.nan),
+        counters=np.zeros((n_members, N_COUNTERS), dtype=np.int64),
+        status=np.full(n_members, L.STATUS_OK, dtype=np.int64),
+        beats=np.zeros(n_members, dtype=np.int64),
+        change=np.full(n_members, np.nan),
+    )

@@ -1,0 +1,144 @@
+"""Leaflet stops as events (MODEL.md, Stops and Numerics).
+
+A free leaflet that crosses a stop lands on it: the crossing is located on the step's continuous
+extension, the step is redone to end there, theta is projected onto the stop and omega set to 0.
+It is then held (d theta = d omega = 0) while the pressure pushes it into the stop, and freed at
+the located time where dP reverses (with a hysteresis of RELEASE_HYSTERESIS mmHg).
+
+An impact whose overshoot at the end of an accepted step is within that step's error tolerance
+is projected at the step end instead of located: the projection then moves theta less than the
+error the step was allowed, and the flow laws, evaluated at theta clipped to the stops, do not
+see the overshoot at all. This makes the many short excursions of a leaflet that flutters at its
+stop while dP hovers around zero (the pulmonary valve during ejection) cost nothing extra.
+"""
+
+from numba import njit
+
+from kernels.jit import hot_kernel
+
+from kernels import layout as L
+from kernels.rhs import valve_pressure_differences
+from kernels.stepper import interpolate_component, interpolate_state
+
+RELEASE_HYSTERESIS = 1e-7  # mmHg
+
+NO_EVENT, IMPACT_OPEN, IMPACT_CLOSED, RELEASE_OPEN, RELEASE_CLOSED = range(5)
+LOCATION_TOLERANCE = 1e-10  # s: width of the bracket a located event time is known within
+MAX_LOCATION_ITERATIONS = 60
+
+
+@hot_kernel
+def pending_event(valve, y_end, dp_end, c, held):
+    """Which event (if any) valve ``valve`` has undergone by the end of an accepted step."""
+    i = L.THETA_AO + 2 * valve
+    if held[valve] == L.FREE:
+        if y_end[i] > c[L.STOP_OPEN_AO + valve]:
+            return IMPACT_OPEN
+        if y_end[i] < c[L.STOP_CLOSED_AO + valve]:
+            return IMPACT_CLOSED
+        return NO_EVENT
+    if held[valve] == L.HELD_OPEN and dp_end < -RELEASE_HYSTERESIS:
+        return RELEASE_OPEN
+    if held[valve] == L.HELD_CLOSED and dp_end > RELEASE_HYSTERESIS:
+        return RELEASE_CLOSED
+    return NO_EVENT
+
+
+@hot_kernel
+def impact_within_tolerance(valve, kind, y_end, c, rtol, atol):
+    """True when a leaflet's overshoot past its stop is no larger than the step's tolerance."""
+    theta = y_end[L.THETA_AO + 2 * valve]
+    if kind == IMPACT_OPEN:
+        stop = c[L.STOP_OPEN_AO + valve]
+    else:
+        stop = c[L.STOP_CLOSED_AO + valve]
+    return abs(theta - stop) <= atol + rtol * abs(stop)
+
+
+@hot_kernel
+def event_function(valve, kind, tau, t, y, k, h, tab_dense, p, c, scratch_state, scratch_aux):
+    """g(tau) along the step, negative before the event and positive after it."""
+    if kind == IMPACT_OPEN:
+        theta = interpolate_component(tab_dense, y, k, h, tau, L.THETA_AO + 2 * valve)
+        return theta - c[L.STOP_OPEN_AO + valve]
+    if kind == IMPACT_CLOSED:
+        theta = interpolate_component(tab_dense, y, k, h, tau, L.THETA_AO + 2 * valve)
+        return c[L.STOP_CLOSED_AO + valve] - theta
+    interpolate_state(tab_dense, y, k, h, tau, scratch_state)
+    valve_pressure_differences(t + tau * h, scratch_state, p, c, scratch_aux, 0)
+    dp = scratch_aux[0, L.AUX_DP + valve]
+    if kind == RELEASE_OPEN:
+        return -dp - RELEASE_HYSTERESIS
+    return dp - RELEASE_HYSTERESIS
+
+
+@hot_kernel
+def locate_event(valve, kind, t, y, k, h, tab_dense, p, c, scratch_state, scratch_aux):
+    """Fraction tau in (0, 1] of the step at which g crosses zero (Illinois method); returns the
+    end of the final bracket on the after-event side."""
+    lo, hi = 0.0, 1.0
+    g_lo = event_function(valve, kind, lo, t, y, k, h, tab_dense, p, c, scratch_state,
+                          scratch_aux)
+    g_hi = event_function(valve, kind, hi, t, y, k, h, tab_dense, p, c, scratch_state,
+                          scratch_aux)
+    if g_lo > 0.0:  # already past at the start (can only be round-off): the event is now
+        return 0.0
+    if g_hi <= 0.0:  # the interpolant disagrees with the step's end: take the end
+        return 1.0
+    side = 0
+    for _ in range(MAX_LOCATION_ITERATIONS):
+        if (hi - lo) * h <= LOCATION_TOLERANCE:
+            break
+        tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        if not (lo < tau < hi):
+            tau = 0.5 * (lo + hi)
+        g = event_function(valve, kind, tau, t, y, k, h, tab_dense, p, c, scratch_state,
+                           scratch_aux)
+        if g > 0.0:
+            hi, g_hi = tau, g
+            if side == 1:
+                g_lo *= 0.5
+            side = 1
+        else:
+            lo, g_lo = tau, g
+            if side == -1:
+                g_hi *= 0.5
+            side = -1
+    return hi
+
+
+@hot_kernel
+def apply_event(valve, kind, y, dp, c, held):
+    """Free a leaflet from its stop, or land it: theta projected onto the stop hit, omega = 0,
+    held while dP pushes it into the stop."""
+    if kind == RELEASE_OPEN or kind == RELEASE_CLOSED:
+        held[valve] = L.FREE
+        return
+    i = L.THETA_AO + 2 * valve
+    if kind == IMPACT_OPEN:
+        y[i] = c[L.STOP_OPEN_AO + valve]
+    else:
+        y[i] = c[L.STOP_CLOSED_AO + valve]
+    y[i + 1] = 0.0
+    held[valve] = L.FREE
+    if kind == IMPACT_OPEN and dp >= -RELEASE_HYSTERESIS:
+        held[valve] = L.HELD_OPEN
+    elif kind == IMPACT_CLOSED and dp <= RELEASE_HYSTERESIS:
+        held[valve] = L.HELD_CLOSED
+
+
+@hot_kernel
+def initial_holds(y, aux, c, held):
+    """Hold the leaflets that start on a stop with dP pushing them into it."""
+    for v in range(L.N_VALVES):
+        i = L.THETA_AO + 2 * v
+        held[v] = L.FREE
+        dp = aux[0, L.AUX_DP + v]
+        if y[i] >= c[L.STOP_OPEN_AO + v] and dp >= -RELEASE_HYSTERESIS:
+            y[i] = c[L.STOP_OPEN_AO + v]
+            y[i + 1] = 0.0
+            held[v] = L.HELD_OPEN
+        elif y[i] <= c[L.STOP_CLOSED_AO + v] and dp <= RELEASE_HYSTERESIS:
+            y[i] = c[L.STOP_CLOSED_AO + v]
+            y[i + 1] = 0.0
+            held[v] = L.HELD_CLOSED

@@ -1,0 +1,287 @@
+"""One member, beat by beat: the integration loop with stops, breakpoints and the summary.
+
+The clock restarts at every beat (t in [0, T]); steps land exactly on the beat end and on the
+kinks of the activation functions (T1, T2, D, D + Ta), so every beat's summary covers exactly
+one period and no step straddles a kink. Leaflet stops are events (kernels/events.py).
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from kernels.jit import hot_kernel
+
+from kernels import layout as L
+from kernels.constants import member_constants
+from kernels.events import (
+    IMPACT_CLOSED, IMPACT_OPEN, NO_EVENT, apply_event, impact_within_tolerance, initial_holds,
+    locate_event, pending_event,
+)
+from kernels.stepper import (
+    MAX_SHRINK, SAFETY, all_finite, error_norm, evaluate_rhs, rk_step, step_factor,
+    step_quadratures,
+)
+from kernels.summary import (
+    N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_integrate, beat_observe, beat_reset,
+    relative_change,
+)
+from kernels.valves import area_ratio
+
+# counters_out slots
+C_STEPS, C_REJECTED, C_RHS_EVALUATIONS, C_EVENTS = range(4)
+N_COUNTERS = 4
+# waveform rows: beat-local time, the 22 states, the 4 hold flags
+N_WAVE_COLUMNS = 1 + L.N_STATES + L.N_VALVES
+INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
+MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
+
+
+@hot_kernel
+def initial_state(p, c, y):
+    """The paper's start (MODEL.md, Numerics and start): semilunar valves open, AV valves
+    closed, ventricles at 800 / 500 mL, atria at 2.5 mL, pressures 1 mmHg, flows and omega 0."""
+    for j in range(L.N_STATES):
+        y[j] = 0.0
+    y[L.V_LA] = p[L.V_LA_START]
+    y[L.V_LV] = p[L.V_LV_START]
+    y[L.V_RA] = p[L.V_RA_START]
+    y[L.V_RV] = p[L.V_RV_START]
+    for j in (L.P_AS, L.P_SAT, L.P_SVN, L.P_PS, L.P_PAT, L.P_PVN):
+        y[j] = p[L.P_START]
+    y[L.THETA_AO] = c[L.STOP_OPEN_AO]
+    y[L.THETA_PO] = c[L.STOP_OPEN_PO]
+    y[L.THETA_MI] = c[L.STOP_CLOSED_MI]
+    y[L.THETA_TI] = c[L.STOP_CLOSED_TI]
+
+
+@njit(cache=True)
+def beat_breakpoints(p, c):
+    """Sorted times in (0, T] where a step must end: activation kinks and the beat end."""
+    period = p[L.HEART_PERIOD]
+    delay = p[L.ATRIAL_DELAY]
+    raw = np.array([c[L.T1], c[L.T2], delay % period, (delay + c[L.TA]) % period, period])
+    raw.sort()
+    out = np.empty(raw.shape[0])
+    n = 0
+    for x in raw:
+        if x > 0.0 and (n == 0 or x > out[n - 1] + 1e-12 * period):
+            out[n] = x
+            n += 1
+    return out[:n]
+
+
+@hot_kernel
+def record_point(t, y, held, wave, wave_count):
+    row = wave_count[0]
+    if row >= wave.shape[0]:
+        return
+    wave[row, 0] = t
+    for j in range(L.N_STATES):
+        wave[row, 1 + j] = y[j]
+    for v in range(L.N_VALVES):
+        wave[row, 1 + L.N_STATES + v] = held[v]
+    wave_count[0] = row + 1
+
+
+@njit(cache=True)
+def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
+                    rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
+                    max_steps_per_beat, summary_out, previous_out, counters_out,
+                    record, wave, wave_count):
+    """Simulate one member to the end of its last beat.
+
+    Runs at least n_beats_min and at most n_beats_max beats, stopping early once the largest
+    beat-to-beat relative change of the summary is at most steady_tol (steady_tol <= 0: run
+    exactly n_beats_max). Fills summary_out (last beat), previous_out (the beat before) and
+    counters_out; with record, wave holds the last beat's accepted points.
+    Returns (status, beats run, last beat-to-beat change)."""
+    n_stages = tab_c.shape[0]
+    end = n_stages - 1
+    adaptive = error_order > 0
+    n_active = L.N_CIRCULATION_STATES if valve_model == L.M1 else L.N_STATES
+    period = p[L.HEART_PERIOD]
+    min_step = MIN_STEP_FRACTION * period
+
+    c = np.empty(L.N_CONSTANTS)
+    member_constants(p, valve_model, c)
+    breakpoints = beat_breakpoints(p, c)
+    y = np.empty(L.N_STATES)
+    y_new = np.empty(L.N_STATES)
+    scratch_state = np.empty(L.N_STATES)
+    scratch_aux = np.empty((1, L.N_AUX))
+    k = np.zeros((n_stages, L.N_STATES))
+    aux_stages = np.zeros((n_stages, L.N_AUX))
+    cache = np.full((L.N_VALVES, L.N_CACHE), math.nan)
+    cache[:, L.CACHE_X] = 0.0
+    held = np.zeros(L.N_VALVES, dtype=np.int64)
+    kinds = np.zeros(L.N_VALVES, dtype=np.int64)
+    taus = np.zeros(L.N_VALVES)
+    quad = np.zeros(L.N_QUADRATURES)
+    acc = np.empty(N_ACCUMULATORS)
+    trail = np.empty((3, TRAIL_COLUMNS))
+    current = np.full(N_SUMMARIES, math.nan)
+    for i in range(N_SUMMARIES):
+        summary_out[i] = math.nan
+        previous_out[i] = math.nan
+    for i in range(counters_out.shape[0]):
+        counters_out[i] = 0
+
+    if valve_model == L.M1:
+        ar_open = p[L.AR_MAX_AO]
+    else:
+        ar_open = area_ratio(c[L.STOP_OPEN_AO], c[L.AREA_RATIO_NORM])
+
+    initial_state(p, c, y)
+    evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
+    if valve_model != L.M1:
+        initial_holds(y, aux_stages, c, held)
+        evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
+    evaluations = 2
+    steps = 0
+    rejected = 0
+    events = 0
+    h = INITIAL_STEP if adaptive else dt_fixed
+    status = L.STATUS_OK
+    change = math.inf
+    beats_run = 0
+    converged = False
+
+    for beat in range(n_beats_max):
+        beat_reset(acc, ar_open)
+        if record:
+            wave_count[0] = 0
+            record_point(0.0, y, held, wave, wave_count)
+        n_trail = beat_observe(0.0, y, aux_stages, 0, c, acc, trail, 0)
+        t = 0.0
+        bp_index = 0
+        beat_steps = 0
+        rejected_last = False
+        while bp_index < breakpoints.shape[0]:
+            t_break = breakpoints[bp_index]
+            remaining = t_break - t
+            h_try = h if adaptive else dt_fixed
+            lands = False
+            if h_try >= remaining * (1.0 - 1e-12):
+                h_try = remaining
+                lands = True
+            rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, c, held, valve_model,
+                    cache)
+            evaluations += end
+            if adaptive:
+                e_lv = (aux_stages[end, L.AUX_P_LV] - p[L.LV_P0]) / (y_new[L.V_LV] - p[L.LV_V0])
+                err = error_norm(tab_b_error, y, y_new, k, h_try, rtol, atol, n_active,
+                                 scratch_state, e_lv, aux_stages[end, L.AUX_DP_AO])
+                if not (err <= 1.0) or not all_finite(y_new):
+                    rejected += 1
+                    rejected_last = True
+                    if math.isfinite(err):
+                        h = h_try * max(MAX_SHRINK,
+                                        SAFETY * math.exp(-math.log(err) / (error_order + 1.0)))
+                    else:
+                        h = h_try * MAX_SHRINK
+                    if h < min_step:
+                        status = L.STATUS_STEP_UNDERFLOW if math.isfinite(err) \
+                            else L.STATUS_NONFINITE
+                        break
+                    continue
+                h_next = h_try * step_factor(err, error_order, rejected_last)
+                rejected_last = False
+            else:
+                if not all_finite(y_new):
+                    status = L.STATUS_NONFINITE
+                    break
+                h_next = dt_fixed
+            h_used = h_try
+            t_new = t_break if lands else t + h_try
+
+            if valve_model != L.M1:
+                tau_first = 2.0
+                for v in range(L.N_VALVES):
+                    kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], c, held)
+                    if kinds[v] == NO_EVENT:
+                        continue
+                    if (kinds[v] == IMPACT_OPEN or kinds[v] == IMPACT_CLOSED) and \
+                            impact_within_tolerance(v, kinds[v], y_new, c, rtol, atol):
+                        taus[v] = 1.0
+                    else:
+                        taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
+                                               scratch_state, scratch_aux)
+                    tau_first = min(tau_first, taus[v])
+                if tau_first <= 1.0:
+                    if tau_first < 1.0 - 1e-9:
+                        # redo the step to end at the first event; later ones are re-checked
+                        h_used = tau_first * h_try
+                        lands = False
+                        if h_used <= min_step:
+                            h_used = 0.0
+                            for j in range(L.N_STATES):
+                                y_new[j] = y[j]
+                            for j in range(L.N_AUX):
+                                aux_stages[end, j] = aux_stages[0, j]
+                            t_new = t
+                        else:
+                            rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c,
+                                    held, valve_model, cache)
+                            evaluations += end
+                            t_new = t + h_used
+                        for v in range(L.N_VALVES):
+                            if kinds[v] != NO_EVENT and taus[v] > tau_first:
+                                kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v],
+                                                         c, held)
+                    for v in range(L.N_VALVES):
+                        if kinds[v] != NO_EVENT:
+                            apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
+                                        held)
+                            events += 1
+                    step_quadratures(tab_b, aux_stages, h_used, quad)
+                    evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
+                                 valve_model, cache)
+                    evaluations += 1
+                else:
+                    step_quadratures(tab_b, aux_stages, h_used, quad)
+            else:
+                step_quadratures(tab_b, aux_stages, h_used, quad)
+
+            beat_integrate(quad, h_used, aux_stages[0, L.AUX_DP_AO], aux_stages[end, L.AUX_DP_AO],
+                           acc)
+            t = t_new
+            for j in range(L.N_STATES):
+                y[j] = y_new[j]
+                k[0, j] = k[end, j]
+            for j in range(L.N_AUX):
+                aux_stages[0, j] = aux_stages[end, j]
+            n_trail = beat_observe(t, y, aux_stages, 0, c, acc, trail, n_trail)
+            if record:
+                record_point(t, y, held, wave, wave_count)
+            steps += 1
+            beat_steps += 1
+            h = h_next
+            if lands:
+                bp_index += 1
+            if beat_steps > max_steps_per_beat:
+                status = L.STATUS_TOO_MANY_STEPS
+                break
+        if status != L.STATUS_OK:
+            break
+        beats_run = beat + 1
+        for i in range(N_SUMMARIES):
+            previous_out[i] = current[i]
+        beat_finalize(acc, period, current)
+        if beat > 0:
+            change = relative_change(current, previous_out)
+            if steady_tol > 0.0 and beats_run >= n_beats_min and change <= steady_tol:
+                converged = True
+                break
+
+    counters_out[C_STEPS] = steps
+    counters_out[C_REJECTED] = rejected
+    counters_out[C_RHS_EVALUATIONS] = evaluations
+    counters_out[C_EVENTS] = events
+    if status != L.STATUS_OK:
+        return status, beats_run, change
+    for i in range(N_SUMMARIES):
+        summary_out[i] = current[i]
+    if steady_tol > 0.0 and not converged:
+        return L.STATUS_NOT_CONVERGED, beats_run, change
+    return L.STATUS_OK, beats_run, change

@@ -1,0 +1,126 @@
+"""One explicit Runge-Kutta step over any tableau of kernels/tableaus.py, its error norm, the
+step-size controller, the continuous extension and the step quadratures.
+
+Stage derivatives live in k[stage, state]; k[0] must hold f(t, y) on entry (the previous step's
+end stage), so each step costs s - 1 new evaluations.
+"""
+
+import math
+
+from numba import njit
+
+from kernels.jit import hot_kernel
+
+from kernels import layout as L
+from kernels.rhs import rhs
+
+SAFETY = 0.9
+MAX_GROWTH = 10.0
+MAX_SHRINK = 0.2
+
+
+@hot_kernel
+def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model, cache):
+    """Stages 1..s-1 of one step of size h from (t, y); y_new receives the propagated solution.
+
+    The last stage of every tableau is the end stage (its a-row is b), so its input is y_new and
+    k[s-1], aux_stages[s-1] are f and the algebraic outputs at (t + h, y_new)."""
+    n_stages = tab_c.shape[0]
+    n = y.shape[0]
+    for i in range(1, n_stages):
+        for j in range(n):
+            y_new[j] = y[j]
+        for m in range(i):  # state index innermost: contiguous, vectorisable
+            weight = h * tab_a[i, m]
+            if weight != 0.0:
+                for j in range(n):
+                    y_new[j] += weight * k[m, j]
+        rhs(t + tab_c[i] * h, y_new, k, aux_stages, i, p, c, held, valve_model, cache)
+
+
+@hot_kernel
+def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv, dp_ao):
+    """RMS of the embedded error estimate h sum_i (b_i - b_hat_i) k_i over the active states,
+    scaled by atol + rtol max(|y|, |y_new|) (the norm of DifferentialEquations.jl)."""
+    n_stages = tab_b_error.shape[0]
+    for j in range(n_active):
+        scratch[j] = 0.0
+    for i in range(n_stages):
+        weight = h * tab_b_error[i]
+        if weight != 0.0:
+            for j in range(n_active):
+                scratch[j] += weight * k[i, j]
+    total = 0.0
+    for j in range(n_active):
+        r = scratch[j] / (atol + rtol * max(abs(y[j]), abs(y_new[j])))
+        total += r * r
+    dp_err = e_lv * scratch[L.V_LV] - scratch[L.P_AS]
+    r = dp_err / (atol + rtol * abs(dp_ao))
+    total += r * r
+    return math.sqrt(total / (n_active + 1))
+
+
+@hot_kernel
+def step_factor(err_norm, error_order, rejected_before):
+    """Factor for the next step size, 0.9 err^(-1/(q+1)) clipped to [0.2, 10] (no growth right
+    after a rejection)."""
+    if err_norm <= 0.0:
+        factor = MAX_GROWTH
+    else:
+        factor = SAFETY * math.exp(-math.log(err_norm) / (error_order + 1.0))
+    upper = 1.0 if rejected_before else MAX_GROWTH
+    return min(upper, max(MAX_SHRINK, factor))
+
+
+@hot_kernel
+def evaluate_rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
+    """The right-hand side outside the stage loop (start, after events)."""
+    rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache)
+
+
+@hot_kernel
+def interpolate_state(tab_dense, y, k, h, tau, out):
+    """Continuous extension y(t + tau h) = y + h sum_i b_i(tau) k_i into out."""
+    n_stages = tab_dense.shape[0]
+    n = y.shape[0]
+    for j in range(n):
+        out[j] = y[j]
+    for i in range(n_stages):
+        bi = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
+            tab_dense[i, 2] + tau * tab_dense[i, 3])))
+        if bi == 0.0:
+            continue
+        for j in range(n):
+            out[j] += h * bi * k[i, j]
+
+
+@hot_kernel
+def interpolate_component(tab_dense, y, k, h, tau, j):
+    """One component of the continuous extension."""
+    n_stages = tab_dense.shape[0]
+    value = y[j]
+    for i in range(n_stages):
+        bi = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
+            tab_dense[i, 2] + tau * tab_dense[i, 3])))
+        value += h * bi * k[i, j]
+    return value
+
+
+@hot_kernel
+def step_quadratures(tab_b, aux_stages, h, out):
+    """Integrals over the step of the first N_QUADRATURES algebraic outputs, with the weights b
+    (the same quadrature the method applies to the state derivatives)."""
+    n_stages = tab_b.shape[0]
+    for m in range(L.N_QUADRATURES):
+        acc = 0.0
+        for i in range(n_stages):
+            acc += tab_b[i] * aux_stages[i, m]
+        out[m] = h * acc
+
+
+@hot_kernel
+def all_finite(y):
+    for j in range(y.shape[0]):
+        if not math.isfinite(y[j]):
+            return False
+    return True

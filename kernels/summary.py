@@ -1,0 +1,213 @@
+"""The beat summary, accumulated step by step inside the kernel (no solution is kept).
+
+Extrema are taken over the accepted points of the beat (step ends, located events and the beat
+start); integrals use the step quadratures of kernels/stepper.py, so stroke volume and mean
+gradient are integrated to the method's order. Definitions: MODEL.md, "What a beat's summary
+means"; popsim/summaries.py documents each column.
+"""
+
+import math
+
+from numba import njit
+
+from kernels.jit import hot_kernel
+
+from kernels import layout as L
+
+SUMMARY_NAMES = (
+    "stroke_volume_ml", "cardiac_output_l_min",
+    "lv_systolic_pressure_mmhg", "lv_diastolic_pressure_mmhg",
+    "lv_end_systolic_volume_ml", "lv_end_diastolic_volume_ml",
+    "rv_systolic_pressure_mmhg", "rv_diastolic_pressure_mmhg",
+    "rv_end_systolic_volume_ml", "rv_end_diastolic_volume_ml",
+    "systemic_arterial_systolic_mmhg", "systemic_arterial_diastolic_mmhg",
+    "pulmonary_arterial_systolic_mmhg", "pulmonary_arterial_diastolic_mmhg",
+    "ao_peak_gradient_mmhg", "ao_mean_gradient_mmhg",
+    "mi_peak_gradient_mmhg", "po_peak_gradient_mmhg", "ti_peak_gradient_mmhg",
+    "ao_peak_velocity_m_s", "ao_peak_reynolds", "ao_open_area_cm2",
+    "ao_forward_time_s", "mi_net_volume_ml", "po_net_volume_ml", "ti_net_volume_ml",
+)
+(
+    S_STROKE_VOLUME, S_CARDIAC_OUTPUT,
+    S_LV_SYS_P, S_LV_DIA_P, S_LV_ES_V, S_LV_ED_V,
+    S_RV_SYS_P, S_RV_DIA_P, S_RV_ES_V, S_RV_ED_V,
+    S_SAT_SYS, S_SAT_DIA, S_PAT_SYS, S_PAT_DIA,
+    S_AO_PEAK_DP, S_AO_MEAN_DP, S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP,
+    S_AO_PEAK_V, S_AO_PEAK_RE, S_AO_OPEN_AREA,
+    S_AO_FORWARD_TIME, S_MI_VOLUME, S_PO_VOLUME, S_TI_VOLUME,
+) = range(26)
+N_SUMMARIES = 26
+
+# Accumulator slots beyond the summary slots.
+A_FORWARD_DP = N_SUMMARIES
+A_AREA_RATIO_OPEN = N_SUMMARIES + 1  # the aortic area ratio of a fully open valve
+N_ACCUMULATORS = N_SUMMARIES + 2
+
+# A jet velocity counts once the aortic valve is at least this fraction of its maximum area
+# open: at the instant a leaflet cracks open Q/(A_base A_r) spikes (A_r is tiny), and the paper
+# reads the "established" velocity past that spike (MODEL.md).
+VELOCITY_OPEN_FRACTION = 0.5
+
+_MAXIMA = (S_LV_SYS_P, S_LV_ED_V, S_RV_SYS_P, S_RV_ED_V, S_SAT_SYS, S_PAT_SYS, S_AO_PEAK_DP,
+           S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP, S_AO_PEAK_V, S_AO_PEAK_RE, S_AO_OPEN_AREA)
+_MINIMA = (S_LV_DIA_P, S_LV_ES_V, S_RV_DIA_P, S_RV_ES_V, S_SAT_DIA, S_PAT_DIA)
+
+
+@hot_kernel
+def beat_reset(acc, area_ratio_open):
+    for i in range(N_ACCUMULATORS):
+        acc[i] = 0.0
+    for i in _MAXIMA:
+        acc[i] = -math.inf
+    for i in _MINIMA:
+        acc[i] = math.inf
+    acc[A_AREA_RATIO_OPEN] = area_ratio_open
+
+
+# Extrema tracked with peak refinement: (summary slot of the maximum, of the minimum), -1: none.
+N_TRACKED = 10
+_TRACKED_MAX = (S_LV_SYS_P, S_LV_ED_V, S_RV_SYS_P, S_RV_ED_V, S_SAT_SYS, S_PAT_SYS,
+                S_AO_PEAK_DP, S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP)
+_TRACKED_MIN = (S_LV_DIA_P, S_LV_ES_V, S_RV_DIA_P, S_RV_ES_V, S_SAT_DIA, S_PAT_DIA,
+                -1, -1, -1, -1)
+# trail: the last three accepted points, rows oldest first; column 0 time, then the quantities.
+TRAIL_COLUMNS = 1 + N_TRACKED
+
+
+@hot_kernel
+def parabola_vertex(t0, v0, t1, v1, t2, v2):
+    """Value at the vertex of the parabola through three points around a sampled extremum at
+    (t1, v1), or v1 when the vertex is not between t0 and t2. The correction is capped at the
+    rise seen between the samples, so a kink (a leaflet landing) cannot overshoot."""
+    d0 = t0 - t1
+    d2 = t2 - t1
+    if d0 >= 0.0 or d2 <= 0.0:
+        return v1
+    s0 = (v0 - v1) / d0
+    s2 = (v2 - v1) / d2
+    a = (s0 - s2) / (d0 - d2)
+    if a == 0.0:
+        return v1
+    b = s0 - a * d0
+    vertex = -b / (2.0 * a)
+    if not (d0 < vertex < d2):
+        return v1
+    refined = v1 - b * b / (4.0 * a)
+    cap = max(abs(v1 - v0), abs(v1 - v2))
+    return min(max(refined, v1 - cap), v1 + cap)
+
+
+@hot_kernel
+def tracked_values(y, aux, row, out, col):
+    out[col + 0] = aux[row, L.AUX_P_LV]
+    out[col + 1] = y[L.V_LV]
+    out[col + 2] = aux[row, L.AUX_P_RV]
+    out[col + 3] = y[L.V_RV]
+    out[col + 4] = y[L.P_SAT]
+    out[col + 5] = y[L.P_PAT]
+    out[col + 6] = aux[row, L.AUX_DP_AO]
+    out[col + 7] = aux[row, L.AUX_DP_MI]
+    out[col + 8] = aux[row, L.AUX_DP_PO]
+    out[col + 9] = aux[row, L.AUX_DP_TI]
+
+
+@hot_kernel
+def beat_observe(t, y, aux, row, c, acc, trail, n_trail):
+    """Fold one accepted point (time t, state y, algebraic outputs aux[row]) into the beat's
+    extrema. Pressures, volumes and gradients are sampled at the accepted points and, where the
+    middle one of the last three is a local extremum, refined by the parabola through the three
+    (the step ends can be a millisecond apart around a peak). Returns the new trail length."""
+    if n_trail == 3:
+        for r in range(2):
+            for j in range(TRAIL_COLUMNS):
+                trail[r, j] = trail[r + 1, j]
+        n_trail = 2
+    trail[n_trail, 0] = t
+    tracked_values(y, aux, row, trail[n_trail], 1)
+    n_trail += 1
+    for q in range(N_TRACKED):
+        value = trail[n_trail - 1, 1 + q]
+        i_max = _TRACKED_MAX[q]
+        i_min = _TRACKED_MIN[q]
+        acc[i_max] = max(acc[i_max], value)
+        if i_min >= 0:
+            acc[i_min] = min(acc[i_min], value)
+        if n_trail < 3:
+            continue
+        v0 = trail[0, 1 + q]
+        v1 = trail[1, 1 + q]
+        if (v1 >= v0 and v1 > value) or (v1 <= v0 and v1 < value):
+            refined = parabola_vertex(trail[0, 0], v0, trail[1, 0], v1, trail[2, 0], value)
+            acc[i_max] = max(acc[i_max], refined)
+            if i_min >= 0:
+                acc[i_min] = min(acc[i_min], refined)
+    ar = aux[row, L.AUX_AR_AO]
+    acc[S_AO_OPEN_AREA] = max(acc[S_AO_OPEN_AREA], ar * c[L.AREA_BASE_AO] * 1e4)
+    q_ao = aux[row, L.AUX_Q_AO]
+    if q_ao > 0.0 and ar >= VELOCITY_OPEN_FRACTION * acc[A_AREA_RATIO_OPEN]:
+        velocity = q_ao * 1e-6 / (c[L.AREA_BASE_AO] * ar)
+        acc[S_AO_PEAK_V] = max(acc[S_AO_PEAK_V], velocity)
+        re = aux[row, L.AUX_RE_AO]
+        if math.isfinite(re):
+            acc[S_AO_PEAK_RE] = max(acc[S_AO_PEAK_RE], re)
+    return n_trail
+
+
+@hot_kernel
+def forward_fraction(dp_start, dp_end):
+    """Fraction of a step with forward aortic flow (dP_AO > 0), from the gradient at its ends,
+    the crossing placed by linear interpolation. (A Runge-Kutta quadrature of the indicator
+    would be wrong by up to the sum of |b_i| steps: Tsit5's weights reach -3.3.)"""
+    if dp_start > 0.0 and dp_end > 0.0:
+        return 1.0
+    if dp_start <= 0.0 and dp_end <= 0.0:
+        return 0.0
+    if dp_start > 0.0:
+        return dp_start / (dp_start - dp_end)
+    return dp_end / (dp_end - dp_start)
+
+
+@hot_kernel
+def beat_integrate(quadratures, h, dp_start, dp_end, acc):
+    """Add one accepted step's integrals (kernels/stepper.step_quadratures) and its forward
+    time."""
+    acc[S_STROKE_VOLUME] += quadratures[L.AUX_Q_AO]
+    acc[S_MI_VOLUME] += quadratures[L.AUX_Q_MI]
+    acc[S_PO_VOLUME] += quadratures[L.AUX_Q_PO]
+    acc[S_TI_VOLUME] += quadratures[L.AUX_Q_TI]
+    acc[S_AO_FORWARD_TIME] += h * forward_fraction(dp_start, dp_end)
+    acc[A_FORWARD_DP] += quadratures[L.AUX_FORWARD_DP_AO]
+
+
+@hot_kernel
+def beat_finalize(acc, period, out):
+    """The beat's summary vector (length N_SUMMARIES) from its accumulator."""
+    for i in range(N_SUMMARIES):
+        out[i] = acc[i]
+    out[S_CARDIAC_OUTPUT] = acc[S_STROKE_VOLUME] * 60.0 / period / 1000.0
+    if acc[S_AO_FORWARD_TIME] > 0.0:
+        out[S_AO_MEAN_DP] = acc[A_FORWARD_DP] / acc[S_AO_FORWARD_TIME]
+    else:
+        out[S_AO_MEAN_DP] = math.nan
+    for i in (S_AO_PEAK_V, S_AO_PEAK_RE):
+        if out[i] == -math.inf:
+            out[i] = math.nan
+
+
+@hot_kernel
+def relative_change(current, previous):
+    """Largest relative change between two beat summaries (entries that are NaN in both are
+    skipped)."""
+    worst = 0.0
+    for i in range(current.shape[0]):
+        a = current[i]
+        b = previous[i]
+        if math.isnan(a) and math.isnan(b):
+            continue
+        scale = max(abs(a), abs(b))
+        if scale == 0.0:
+            continue
+        change = abs(a - b) / scale
+        if not (change <= worst):  # also catches NaN on one side
+            worst = change if math.isfinite(change) else math.inf
+    return worst

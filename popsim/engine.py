@@ -1,0 +1,102 @@
+"""Solver settings and the call into the kernels (the only place popsim calls them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kernels import layout
+from kernels.cohort import allocate_outputs, simulate_cohort
+from kernels.integrate import N_WAVE_COLUMNS, simulate_member
+from kernels.summary import N_SUMMARIES
+from kernels.tableaus import METHODS
+from popsim.errors import InputError
+
+DEFAULT_RTOL = 1e-4   # the paper's setting
+DEFAULT_ATOL = 1e-6
+DEFAULT_RK4_STEP = 1e-4  # s
+MAX_STEPS_PER_BEAT = 200_000
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    method: str = "tsit5"
+    rtol: float = DEFAULT_RTOL
+    atol: float = DEFAULT_ATOL
+    dt: float | None = None          # fixed step of rk4 [s]
+    max_steps_per_beat: int = MAX_STEPS_PER_BEAT
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InputError("method", "one of " + ", ".join(METHODS), self.method)
+        if not (self.rtol > 0 and np.isfinite(self.rtol)):
+            raise InputError("rtol", "a number > 0", self.rtol)
+        if not (self.atol > 0 and np.isfinite(self.atol)):
+            raise InputError("atol", "a number > 0", self.atol)
+        if self.dt is not None and not (0 < self.dt <= 0.1):
+            raise InputError("dt", "in (0, 0.1] s", self.dt)
+        if self.max_steps_per_beat < 1:
+            raise InputError("max_steps_per_beat", "an integer >= 1", self.max_steps_per_beat)
+
+    @property
+    def tableau(self):
+        return METHODS[self.method]
+
+    @property
+    def fixed_step(self) -> float:
+        if self.tableau.adaptive:
+            return 0.0
+        return self.dt if self.dt is not None else DEFAULT_RK4_STEP
+
+
+def check_beats(beats: int, field: str = "beats") -> int:
+    if int(beats) != beats or beats < 2:
+        raise InputError(field, "an integer >= 2", beats)
+    return int(beats)
+
+
+def _tableau_args(settings: SolverSettings):
+    tab = settings.tableau
+    return (tab.c, tab.a, tab.b, tab.b_error, tab.dense, tab.error_order)
+
+
+def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
+               beats_min: int, beats_max: int, steady_tol: float) -> dict:
+    """Integrate every member (column) of params; returns the kernel's output arrays."""
+    params = np.ascontiguousarray(params, dtype=np.float64)
+    out = allocate_outputs(params.shape[1])
+    simulate_cohort(params, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
+                    settings.fixed_step, beats_min, beats_max, steady_tol,
+                    settings.max_steps_per_beat, out["summaries"], out["previous"],
+                    out["counters"], out["status"], out["beats"], out["change"])
+    return out
+
+
+def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: SolverSettings,
+                             beats: int, max_rows: int = 400_000):
+    """One member for exactly ``beats`` beats, recording the last beat's accepted points."""
+    p = np.ascontiguousarray(vector, dtype=np.float64)
+    summary = np.full(N_SUMMARIES, np.nan)
+    previous = np.full(N_SUMMARIES, np.nan)
+    counters = np.zeros(4, dtype=np.int64)
+    wave = np.empty((max_rows, N_WAVE_COLUMNS))
+    wave_count = np.zeros(1, dtype=np.int64)
+    status, n_beats, change = simulate_member(
+        p, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
+        settings.fixed_step, beats, beats, 0.0, settings.max_steps_per_beat, summary,
+        previous, counters, True, wave, wave_count)
+    return dict(summaries=summary[None], previous=previous[None], counters=counters[None],
+                status=np.array([status]), beats=np.array([n_beats]), change=np.array([change]),
+                wave=wave[: wave_count[0]])
+
+
+STATUS_NAMES = {layout.STATUS_OK: "ok", layout.STATUS_NOT_CONVERGED: "not_converged"}
+
+
+def status_name(code: int) -> str:
+    return STATUS_NAMES.get(int(code), "failed")
+
+
+def status_detail(code: int) -> str:
+    return layout.STATUS_REASONS[int(code)]

@@ -1,0 +1,113 @@
+"""Simulate one virtual patient: the paper's cases under valve models M1, M2, M3."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from kernels import layout
+from kernels.observe import N_PER_VALVE, observe_rows
+from popsim.engine import (
+    SolverSettings, check_beats, run_cohort, run_member_with_waveform, status_detail,
+    status_name,
+)
+from popsim.model import patient_vector, valve_model_code
+from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
+
+
+@dataclass
+class SimulationResult:
+    valve: str
+    summary: dict[str, float]          # the last beat
+    previous: dict[str, float]         # the beat before it
+    counters: dict[str, int]
+    status: str
+    status_detail: str
+    beats: int
+    beat_to_beat_change: float
+    parameters: np.ndarray
+    waveform: pd.DataFrame | None = field(default=None, repr=False)
+
+    def as_dict(self) -> dict:
+        out = {"valve": self.valve, "status": self.status, "status_detail": self.status_detail,
+               "beats": self.beats, "beat_to_beat_change": self.beat_to_beat_change}
+        out.update(self.summary)
+        out.update(self.counters)
+        return out
+
+
+def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, beats: int = 10,
+             method: str = "tsit5", dt: float | None = None, rtol: float = 1e-4,
+             atol: float = 1e-6, parameter_set: str = "default",
+             overrides: dict[str, float] | None = None, waveform: bool = False,
+             parameters: np.ndarray | None = None) -> SimulationResult:
+    """Simulate ``beats`` beats from the paper's start and summarise the last one.
+
+    ``parameters`` (a full parameter vector) replaces case, area, parameter_set and overrides.
+    With ``waveform`` the result carries the last beat's pressures, flows, volumes, angles,
+    area ratios, Reynolds numbers and loss coefficients at every accepted step."""
+    code = valve_model_code(valve)
+    beats = check_beats(beats)
+    settings = SolverSettings(method=method, rtol=rtol, atol=atol, dt=dt)
+    if parameters is None:
+        vector = patient_vector(case, area_cm2, parameter_set, overrides)
+    else:
+        vector = np.asarray(parameters, dtype=np.float64)
+    if waveform:
+        out = run_member_with_waveform(vector, code, settings, beats)
+    else:
+        out = run_cohort(vector[:, None], code, settings, beats, beats, 0.0)
+    result = SimulationResult(
+        valve=valve.upper(),
+        summary=dict(zip(SUMMARY_NAMES, map(float, out["summaries"][0]))),
+        previous=dict(zip(SUMMARY_NAMES, map(float, out["previous"][0]))),
+        counters=dict(zip(COUNTER_NAMES, map(int, out["counters"][0]))),
+        status=status_name(out["status"][0]),
+        status_detail=status_detail(out["status"][0]),
+        beats=int(out["beats"][0]),
+        beat_to_beat_change=float(out["change"][0]),
+        parameters=vector,
+    )
+    if waveform:
+        result.waveform = waveform_frame(out["wave"], vector, code)
+    return result
+
+
+def waveform_columns() -> list[str]:
+    aux = ["q_ao", "q_mi", "q_po", "q_ti", "forward_dp_ao",
+           "dp_ao", "dp_mi", "dp_po", "dp_ti", "ar_ao", "ar_mi", "ar_po", "ar_ti",
+           "re_ao", "re_mi", "re_po", "re_ti", "kt_ao", "kt_mi", "kt_po", "kt_ti",
+           "p_la", "p_lv", "p_ra", "p_rv"]
+    assert len(aux) == layout.N_AUX
+    per_valve = ["k_contraction", "k_friction", "k_expansion", "friction_factor", "velocity"]
+    assert len(per_valve) == N_PER_VALVE
+    return aux + [f"{name}_{v}" for v in layout.VALVE_NAMES for name in per_valve]
+
+
+WAVEFORM_UNITS = {
+    "time_s": "s", "q": "mL/s", "dp": "mmHg", "p": "mmHg", "v": "mL", "theta": "deg",
+    "omega": "rad/s", "ar": "1", "re": "1", "kt": "1", "k": "1", "friction": "1",
+    "velocity": "m/s", "held": "1 open, -1 closed, 0 free",
+}
+
+
+def waveform_frame(wave: np.ndarray, vector: np.ndarray, code: int) -> pd.DataFrame:
+    """The recorded beat as a table: one row per accepted point, every observable a column."""
+    n = wave.shape[0]
+    obs = np.empty((n, len(waveform_columns())))
+    observe_rows(wave, n, np.ascontiguousarray(vector), code, obs)
+    frame = {"time_s": wave[:, 0]}
+    for j, name in enumerate(layout.STATE_NAMES):
+        column = wave[:, 1 + j]
+        if name.startswith("theta"):
+            column = np.degrees(column)
+        frame[name] = column
+    for j, name in enumerate(waveform_columns()):
+        if name.startswith("forward"):
+            continue
+        frame[name] = obs[:, j]
+    for v, name in enumerate(layout.VALVE_NAMES):
+        frame[f"held_{name}"] = wave[:, 1 + layout.N_STATES + v].astype(np.int8)
+    return pd.DataFrame(frame)
