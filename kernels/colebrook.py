@@ -62,7 +62,7 @@ def friction_factor(reynolds):
 
 
 @njit(cache=True, inline="always")
-def solve_reynolds(k_geometric, friction_length, target, x_guess):
+def solve_reynolds(k_geometric, friction_length, target, x_guess, log_q_guess):
     """Re solving (k_geometric + f(Re) friction_length) Re^2 = target, and its x = 1/sqrt(f).
 
     This is eq. new_q_valve rearranged: with v = Re mu/(rho d_vc), dP = K_t rho v^2/2 becomes
@@ -71,28 +71,35 @@ def solve_reynolds(k_geometric, friction_length, target, x_guess):
 
     Laminar (Re < Re*): k Re^2 + 64 L Re = target, a quadratic, solved in its cancellation-free
     form. Turbulent: with Re = 2.51 x 10^(x/2) and f = 1/x^2 the equation is
-    h(x) = x ln10 + ln(k x^2 + L) + 2 ln 2.51 - ln(target) = 0, strictly increasing with
-    ln10 <= h' <= ln10 + sqrt(k/L): Newton converges from any x >= x* in a few steps, and
-    from the previous solution (``x_guess``) usually in two.
-    Returns (Re, x); x is X_LAMINAR_LIMIT-or-below on the laminar branch.
+    h(x) = x ln10 + ln(q) + 2 ln 2.51 - ln(target) = 0 with q = k x^2 + L, strictly increasing
+    with ln10 <= h' <= ln10 + sqrt(k/L): Newton converges from any x >= x* in a few steps.
+    Warm-started from the previous solution (x_guess and its ln q, log_q_guess), the first step
+    needs no logarithm, and at the root Re = sqrt(target / (k + L/x^2)) needs no exponential.
+    Returns (Re, x, ln q); on the laminar branch x = sqrt(Re/64) and ln q = 0 (no warm start).
     """
     laminar_target = (k_geometric * REYNOLDS_LAMINAR_LIMIT + 64.0 * friction_length) \
         * REYNOLDS_LAMINAR_LIMIT
     if target <= laminar_target:
         lin = 64.0 * friction_length
         re = 2.0 * target / (lin + math.sqrt(lin * lin + 4.0 * k_geometric * target))
-        return re, math.sqrt(re / 64.0)
+        return re, math.sqrt(re / 64.0), 0.0
     x = x_guess
     if x <= X_LAMINAR_LIMIT:
         x = X_LAMINAR_LIMIT + 1.0
+        log_q = math.log(k_geometric * x * x + friction_length)
+    else:
+        log_q = log_q_guess
     log_target = math.log(target) - LN_COLEBROOK_CONSTANT_SQUARED
     for _ in range(50):
         q = k_geometric * x * x + friction_length
-        h = x * LN10 + math.log(q) - log_target
+        h = x * LN10 + log_q - log_target
         step = h / (LN10 + 2.0 * k_geometric * x / q)
         x -= step
         if x < X_LAMINAR_LIMIT:
             x = X_LAMINAR_LIMIT
-        if abs(step) <= 1e-13 * x:
+        log_q = math.log(k_geometric * x * x + friction_length)
+        # Newton's error after a step is about |h''/(2h')| step^2 <= 0.1 step^2 here, so a
+        # step below 1e-7 leaves x correct to ~1e-15: no confirming iteration needed
+        if abs(step) <= 1e-7 * x:
             break
-    return colebrook_reynolds(x), x
+    return math.sqrt(target / (k_geometric + friction_length / (x * x))), x, log_q

@@ -108,6 +108,19 @@ def locate_event(valve, kind, t, y, k, h, tab_dense, p, c, scratch_state, scratc
 
 
 @hot_kernel
+def confirm_events(kinds, taus, tau_first, y_end, aux, row, c, held):
+    """After a step was redone to end at the first located event: that event (or those located
+    at the same time) is applied there; every later one is re-checked at the new end. The redone
+    step and the continuous extension that located the event differ by their errors, so at the
+    new end a located release can find dP a hair short of reversed; it is applied regardless
+    (re-checking it would let the two chase each other into ever shorter steps), and a leaflet
+    freed a hair early is pushed straight back and lands again at no cost."""
+    for v in range(L.N_VALVES):
+        if kinds[v] != NO_EVENT and taus[v] > tau_first:
+            kinds[v] = pending_event(v, y_end, aux[row, L.AUX_DP + v], c, held)
+
+
+@hot_kernel
 def apply_event(valve, kind, y, dp, c, held):
     """Free a leaflet from its stop, or land it: theta projected onto the stop hit, omega = 0,
     held while dP pushes it into the stop."""

@@ -14,16 +14,19 @@ from kernels.jit import hot_kernel
 
 from kernels import layout as L
 from kernels.constants import member_constants
+from kernels.rhs import valve_pressure_differences
 from kernels.events import (
-    IMPACT_CLOSED, IMPACT_OPEN, NO_EVENT, apply_event, impact_within_tolerance, initial_holds,
+    IMPACT_CLOSED, IMPACT_OPEN, NO_EVENT, apply_event, confirm_events,
+    impact_within_tolerance, initial_holds,
     locate_event, pending_event,
 )
 from kernels.stepper import (
-    MAX_SHRINK, SAFETY, all_finite, error_norm, evaluate_rhs, rk_step, step_factor,
-    step_quadratures,
+    MAX_SHRINK, SAFETY, all_finite, error_norm, evaluate_rhs, interpolate_components, rk_step,
+    step_factor, step_quadratures,
 )
 from kernels.summary import (
-    N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_integrate, beat_observe, beat_reset,
+    N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_integrate, beat_reset, observe_aortic_jet,
+    observe_tracked,
     relative_change,
 )
 from kernels.valves import area_ratio
@@ -33,6 +36,8 @@ C_STEPS, C_REJECTED, C_RHS_EVALUATIONS, C_EVENTS = range(4)
 N_COUNTERS = 4
 # waveform rows: beat-local time, the 22 states, the 4 hold flags
 N_WAVE_COLUMNS = 1 + L.N_STATES + L.N_VALVES
+# the states that the chamber pressures, gradients and tracked extrema depend on
+PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_PAT)
 INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
 MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
 
@@ -152,7 +157,8 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
         if record:
             wave_count[0] = 0
             record_point(0.0, y, held, wave, wave_count)
-        n_trail = beat_observe(0.0, y, aux_stages, 0, c, acc, trail, 0)
+        n_trail = observe_tracked(0.0, y, aux_stages, 0, acc, trail, 0)
+        observe_aortic_jet(aux_stages, 0, c, acc)
         t = 0.0
         bp_index = 0
         beat_steps = 0
@@ -208,50 +214,56 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                         taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
                                                scratch_state, scratch_aux)
                     tau_first = min(tau_first, taus[v])
+                if tau_first < 1.0 - 1e-9:
+                    # redo the step to end at the first located event
+                    h_used = tau_first * h_try
+                    lands = False
+                    t_new = t + h_used
+                    if h_used <= min_step:
+                        h_used = 0.0
+                        t_new = t
+                        for j in range(L.N_STATES):
+                            y_new[j] = y[j]
+                        for j in range(L.N_AUX):
+                            aux_stages[end, j] = aux_stages[0, j]
+                        for i in range(L.N_QUADRATURES):
+                            quad[i] = 0.0
+                    else:
+                        rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
+                                valve_model, cache)
+                        evaluations += end
+                        step_quadratures(tab_b, aux_stages, h_used, quad)
+                    confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
+                else:
+                    step_quadratures(tab_b, aux_stages, h_used, quad)
                 if tau_first <= 1.0:
-                    if tau_first < 1.0 - 1e-9:
-                        # redo the step to end at the first event; later ones are re-checked
-                        h_used = tau_first * h_try
-                        lands = False
-                        if h_used <= min_step:
-                            h_used = 0.0
-                            for j in range(L.N_STATES):
-                                y_new[j] = y[j]
-                            for j in range(L.N_AUX):
-                                aux_stages[end, j] = aux_stages[0, j]
-                            t_new = t
-                        else:
-                            rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c,
-                                    held, valve_model, cache)
-                            evaluations += end
-                            t_new = t + h_used
-                        for v in range(L.N_VALVES):
-                            if kinds[v] != NO_EVENT and taus[v] > tau_first:
-                                kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v],
-                                                         c, held)
                     for v in range(L.N_VALVES):
                         if kinds[v] != NO_EVENT:
                             apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
                                         held)
                             events += 1
-                    step_quadratures(tab_b, aux_stages, h_used, quad)
                     evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
                                  valve_model, cache)
                     evaluations += 1
-                else:
-                    step_quadratures(tab_b, aux_stages, h_used, quad)
             else:
                 step_quadratures(tab_b, aux_stages, h_used, quad)
 
             beat_integrate(quad, h_used, aux_stages[0, L.AUX_DP_AO], aux_stages[end, L.AUX_DP_AO],
                            acc)
+            if h_used > 0.0:  # the midpoint of the step, on its continuous extension
+                interpolate_components(tab_dense, y, k, h_used, 0.5, PRESSURE_STATES,
+                                       scratch_state)
+                valve_pressure_differences(t + 0.5 * h_used, scratch_state, p, c, scratch_aux, 0)
+                n_trail = observe_tracked(t + 0.5 * h_used, scratch_state, scratch_aux, 0, acc,
+                                          trail, n_trail)
             t = t_new
             for j in range(L.N_STATES):
                 y[j] = y_new[j]
                 k[0, j] = k[end, j]
             for j in range(L.N_AUX):
                 aux_stages[0, j] = aux_stages[end, j]
-            n_trail = beat_observe(t, y, aux_stages, 0, c, acc, trail, n_trail)
+            n_trail = observe_tracked(t, y, aux_stages, 0, acc, trail, n_trail)
+            observe_aortic_jet(aux_stages, 0, c, acc)
             if record:
                 record_point(t, y, held, wave, wave_count)
             steps += 1

@@ -77,9 +77,9 @@ N_CONSTANTS = 35
 # Geometry of the current leaflet angle and the Colebrook warm start, per valve.
 (
     CACHE_THETA, CACHE_AREA_RATIO, CACHE_D_VC, CACHE_K_GEOMETRIC, CACHE_FRICTION_LENGTH,
-    CACHE_X, CACHE_K_CONTRACTION, CACHE_K_EXPANSION,
-) = range(8)
-N_CACHE = 8
+    CACHE_X, CACHE_LOG_Q, CACHE_K_CONTRACTION, CACHE_K_EXPANSION,
+) = range(9)
+N_CACHE = 9
 
 # ---------------------------------------------------------------- right-hand-side outputs
 # Algebraic quantities the right-hand side computes on the way. The first N_QUADRATURES are

@@ -74,10 +74,11 @@ def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
         return bidirectional_orifice_flow(p[L.CQ_AO + valve], ar, dp)
     fric = cache[valve, L.CACHE_FRICTION_LENGTH]
     k_geo = cache[valve, L.CACHE_K_GEOMETRIC]
-    q, re, x = nozzle_flow(dp, cache[valve, L.CACHE_D_VC], k_geo, fric,
-                           c[L.REYNOLDS_TARGET_COEFF], c[L.FLOW_PER_REYNOLDS],
-                           cache[valve, L.CACHE_X])
+    q, re, x, log_q = nozzle_flow(dp, cache[valve, L.CACHE_D_VC], k_geo, fric,
+                                  c[L.REYNOLDS_TARGET_COEFF], c[L.FLOW_PER_REYNOLDS],
+                                  cache[valve, L.CACHE_X], cache[valve, L.CACHE_LOG_Q])
     cache[valve, L.CACHE_X] = x
+    cache[valve, L.CACHE_LOG_Q] = log_q
     aux[row, L.AUX_RE + valve] = re
     aux[row, L.AUX_KT + valve] = k_geo + fric / (x * x) if re > 0.0 else math.nan
     return q

@@ -95,6 +95,21 @@ def interpolate_state(tab_dense, y, k, h, tau, out):
 
 
 @hot_kernel
+def interpolate_components(tab_dense, y, k, h, tau, components, out):
+    """The continuous extension of the listed components only (others in out untouched)."""
+    n_stages = tab_dense.shape[0]
+    for j in components:
+        out[j] = y[j]
+    for i in range(n_stages):
+        bi = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
+            tab_dense[i, 2] + tau * tab_dense[i, 3])))
+        if bi == 0.0:
+            continue
+        for j in components:
+            out[j] += h * bi * k[i, j]
+
+
+@hot_kernel
 def interpolate_component(tab_dense, y, k, h, tau, j):
     """One component of the continuous extension."""
     n_stages = tab_dense.shape[0]
@@ -107,14 +122,23 @@ def interpolate_component(tab_dense, y, k, h, tau, j):
 
 
 @hot_kernel
-def step_quadratures(tab_b, aux_stages, h, out):
-    """Integrals over the step of the first N_QUADRATURES algebraic outputs, with the weights b
-    (the same quadrature the method applies to the state derivatives)."""
-    n_stages = tab_b.shape[0]
+def dense_weights(tab_dense, tau, out):
+    """b_i(tau) of the continuous extension (b_i(1) = b_i)."""
+    for i in range(tab_dense.shape[0]):
+        out[i] = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
+            tab_dense[i, 2] + tau * tab_dense[i, 3])))
+
+
+@hot_kernel
+def step_quadratures(weights, aux_stages, h, out):
+    """Integrals over the step of the first N_QUADRATURES algebraic outputs: the quadrature the
+    method applies to the state derivatives (weights b), or to a part tau of the step
+    (weights b_i(tau) of the continuous extension)."""
+    n_stages = weights.shape[0]
     for m in range(L.N_QUADRATURES):
         acc = 0.0
         for i in range(n_stages):
-            acc += tab_b[i] * aux_stages[i, m]
+            acc += weights[i] * aux_stages[i, m]
         out[m] = h * acc
 
 

@@ -1,7 +1,8 @@
 """The beat summary, accumulated step by step inside the kernel (no solution is kept).
 
-Extrema are taken over the accepted points of the beat (step ends, located events and the beat
-start); integrals use the step quadratures of kernels/stepper.py, so stroke volume and mean
+Extrema of pressures, volumes and gradients are taken over the step ends and the midpoints of
+the steps' continuous extensions, refined by a parabola around each sampled extremum; the jet
+velocity over the step ends. Integrals use the step quadratures of kernels/stepper.py, so stroke volume and mean
 gradient are integrated to the method's order. Definitions: MODEL.md, "What a beat's summary
 means"; popsim/summaries.py documents each column.
 """
@@ -112,11 +113,10 @@ def tracked_values(y, aux, row, out, col):
 
 
 @hot_kernel
-def beat_observe(t, y, aux, row, c, acc, trail, n_trail):
-    """Fold one accepted point (time t, state y, algebraic outputs aux[row]) into the beat's
-    extrema. Pressures, volumes and gradients are sampled at the accepted points and, where the
-    middle one of the last three is a local extremum, refined by the parabola through the three
-    (the step ends can be a millisecond apart around a peak). Returns the new trail length."""
+def observe_tracked(t, y, aux, row, acc, trail, n_trail):
+    """Fold a point's pressures, volumes and gradients (aux[row] needs the pressures only) into
+    the beat's extrema. Where the middle one of the last three points is a local extremum it is
+    refined by the parabola through the three. Returns the new trail length."""
     if n_trail == 3:
         for r in range(2):
             for j in range(TRAIL_COLUMNS):
@@ -141,6 +141,12 @@ def beat_observe(t, y, aux, row, c, acc, trail, n_trail):
             acc[i_max] = max(acc[i_max], refined)
             if i_min >= 0:
                 acc[i_min] = min(acc[i_min], refined)
+    return n_trail
+
+
+@hot_kernel
+def observe_aortic_jet(aux, row, c, acc):
+    """Fold a step end's aortic opening, jet velocity and Reynolds number into the beat."""
     ar = aux[row, L.AUX_AR_AO]
     acc[S_AO_OPEN_AREA] = max(acc[S_AO_OPEN_AREA], ar * c[L.AREA_BASE_AO] * 1e4)
     q_ao = aux[row, L.AUX_Q_AO]
@@ -150,7 +156,6 @@ def beat_observe(t, y, aux, row, c, acc, trail, n_trail):
         re = aux[row, L.AUX_RE_AO]
         if math.isfinite(re):
             acc[S_AO_PEAK_RE] = max(acc[S_AO_PEAK_RE], re)
-    return n_trail
 
 
 @hot_kernel

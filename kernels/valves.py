@@ -81,16 +81,18 @@ def expansion_loss(d_vc, d_sinus):
 
 
 @njit(cache=True, inline="always")
-def nozzle_flow(dp, d_vc, k_geometric, fric_length, target_coeff, flow_per_re, x_guess):
+def nozzle_flow(dp, d_vc, k_geometric, fric_length, target_coeff, flow_per_re, x_guess,
+                log_q_guess):
     """Valve-3 flow through the nozzle at pressure difference dP [mmHg], eq. new_q_valve.
 
     K_t = k_geometric + f(Re) fric_length is solved together with Re = rho v d_vc / mu
-    (eq. Re_number) by ``solve_reynolds``. Returns (Q [mL/s], Re, x = 1/sqrt(f))."""
+    (eq. Re_number) by ``solve_reynolds``. Returns (Q [mL/s], Re, x = 1/sqrt(f), ln q), the last
+    two to warm-start the next solve."""
     target = target_coeff * abs(dp) * d_vc * d_vc
     if target == 0.0:
-        return 0.0, 0.0, x_guess
-    re, x = solve_reynolds(k_geometric, fric_length, target, x_guess)
+        return 0.0, 0.0, x_guess, log_q_guess
+    re, x, log_q = solve_reynolds(k_geometric, fric_length, target, x_guess, log_q_guess)
     q = flow_per_re * re * d_vc
     if dp < 0.0:
         q = -q
-    return q, re, x
+    return q, re, x, log_q

@@ -79,7 +79,8 @@ def patient_vector(case: int = 1, area_cm2: float | None = None,
     vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
     for name, value in (overrides or {}).items():
         if name not in PARAMETERS:
-            raise InputError("parameter", "a name from popsim.parameters", name)
+            raise InputError("set", "NAME=VALUE with NAME a parameter of "
+                             "popsim.parameters.PARAMETER_TABLE", name)
         vector[PARAMETER_INDEX[name]] = float(value)
     if area_cm2 is not None:
         set_aortic_opening(vector, float(area_cm2))

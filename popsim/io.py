@@ -1,0 +1,65 @@
+"""Parquet output with units and provenance in the schema metadata."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import tempfile
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+import popsim
+from popsim.simulate import WAVEFORM_UNITS
+
+
+def _unit_of_waveform_column(name: str) -> str:
+    if name in WAVEFORM_UNITS:
+        return WAVEFORM_UNITS[name]
+    for prefix in sorted(WAVEFORM_UNITS, key=len, reverse=True):
+        if name.startswith(prefix + "_"):
+            return WAVEFORM_UNITS[prefix]
+    return ""
+
+
+def provenance() -> dict[str, str]:
+    return {
+        "popsim_version": popsim.__version__,
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "python": platform.python_version(),
+        "cpu": platform.processor() or platform.machine(),
+    }
+
+
+def write_table_atomically(table: pa.Table, path: Path) -> None:
+    """Write to a temporary file beside ``path`` and rename it into place, so that a file under
+    the final name is always complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_waveform(result, path: Path) -> None:
+    """The last beat of a simulation as Parquet: one row per accepted point."""
+    frame = result.waveform
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    units = {name: _unit_of_waveform_column(name) for name in frame.columns}
+    meta = {
+        "popsim.units": json.dumps(units),
+        "popsim.valve": result.valve,
+        "popsim.summary": json.dumps(result.summary),
+        **{f"popsim.{k}": v for k, v in provenance().items()},
+    }
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}),
+                                           **{k.encode(): v.encode() for k, v in meta.items()}})
+    write_table_atomically(table, path)
