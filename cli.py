@@ -27,7 +27,8 @@ app = typer.Typer(
 )
 
 OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol",
-                 "parameter-set", "set", "waveform"}
+                 "parameter-set", "set", "waveform", "member", "n", "grade", "seed", "spec",
+                 "out", "resume", "threads", "steady-tol", "max-beats", "start", "chunk-size"}
 
 
 def _parse_sets(pairs: list[str]) -> dict[str, float]:
@@ -86,29 +87,43 @@ def simulate(
                                             "flows [mL/s], volumes [mL], angles [deg], area "
                                             "ratios, Reynolds numbers and M3 loss coefficients "
                                             "against time [s] to this Parquet file."),
+    member: Optional[str] = typer.Option(None, help="FILE.parquet:ROW: re-simulate one member "
+                                         "of a cohort file (row number from 0) with its "
+                                         "parameters, start and solver settings; the other "
+                                         "model options are then ignored."),
 ):
-    """Simulate the paper's patient and print the summary of the last beat."""
+    """Simulate the paper's patient (or one cohort member) and print its last beat."""
+    from popsim.errors import InputError
     from popsim.simulate import simulate as run
     from popsim.summaries import COUNTER_DEFINITIONS, SUMMARY_UNITS
 
     if waveform is not None and waveform.suffix != ".parquet":
-        from popsim.errors import InputError
         raise InputError("waveform", "a path ending in .parquet", str(waveform))
-    result = run(valve=valve, case=case, area_cm2=area, beats=beats, method=method, dt=dt,
-                 rtol=rtol, atol=atol, parameter_set=parameter_set,
-                 overrides=_parse_sets(set_), waveform=waveform is not None)
+    if member is not None:
+        from popsim.member import simulate_member_row
+        result = simulate_member_row(member, waveform=waveform is not None)
+        case, area = None, None
+    else:
+        result = run(valve=valve, case=case, area_cm2=area, beats=beats, method=method, dt=dt,
+                     rtol=rtol, atol=atol, parameter_set=parameter_set,
+                     overrides=_parse_sets(set_), waveform=waveform is not None)
     if waveform is not None:
         from popsim.io import write_waveform
         write_waveform(result, waveform)
     record = result.as_dict()
     record["case"] = case if area is None else None
     record["area_cm2"] = area
+    if member is not None:
+        record["member"] = member
     if as_json:
         print(json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v)
                           for k, v in record.items()}))
         return
-    title = f"popsim {result.valve}, " + (f"case {case}" if area is None
-                                         else f"aortic opening {area:g} cm2")
+    if member is not None:
+        title = f"popsim {result.valve}, cohort member {member}"
+    else:
+        title = f"popsim {result.valve}, " + (f"case {case}" if area is None
+                                             else f"aortic opening {area:g} cm2")
     print(f"{title}: beat {result.beats} of {result.beats}, status {result.status}"
           + (f" ({result.status_detail})" if result.status_detail else ""))
     width = max(map(len, result.summary)) + 2
@@ -120,6 +135,76 @@ def simulate(
           "  (largest relative change of the summary from the beat before)")
     if waveform is not None:
         print(f"waveform of the last beat: {waveform}")
+
+
+@app.command()
+def cohort(
+    n: int = typer.Option(10_000, help="Members per grade (>= 1)."),
+    grade: Optional[str] = typer.Option(None, help="Stenosis grade by aortic opening area "
+                                        "A_base*Ar_max: none (Ar_max = 1), mild [1.5, 2.0), "
+                                        "moderate [1.0, 1.5), severe [0.6, 1.0), critical "
+                                        "[0.3, 0.6) cm2, or all (every grade, one table). "
+                                        "Default severe."),
+    case: Optional[int] = typer.Option(None, help="Instead of --grade: the paper's stenosis "
+                                       "case 1..5 for every member."),
+    valve: str = typer.Option("M3", help="Valve model M1, M2 or M3."),
+    seed: int = typer.Option(0, help="Seed of numpy.random.default_rng: the same seed and n "
+                             "give the same rows, whatever the threads or chunks."),
+    spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML); default: the "
+                                        "adult aortic-stenosis cohort of "
+                                        "cohorts/adult_aortic_stenosis.toml."),
+    set_: list[str] = typer.Option([], "--set", help="NAME=VALUE: fix one parameter for every "
+                                   "member; repeatable."),
+    out: Optional[Path] = typer.Option(None, help="Output Parquet file (default GRADE.parquet, "
+                                       "case-N.parquet or all.parquet)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run of the "
+                                "same request: only the missing chunks are computed."),
+    threads: Optional[int] = typer.Option(None, help="Threads (default: all cores)."),
+    steady_tol: float = typer.Option(1e-3, help="Steady state: largest beat-to-beat relative "
+                                     "change of the summary, in (0, 1)."),
+    max_beats: int = typer.Option(30, help="Beats at most; a member still above --steady-tol "
+                                  "then is written with status not_converged."),
+    rtol: float = typer.Option(3e-5, help="Relative tolerance of tsit5 (cohort default 3e-5: "
+                               "the beat summaries' own noise is ~3% at 1e-4, 0.02% here)."),
+    atol: float = typer.Option(3e-7, help="Absolute tolerance of tsit5."),
+    start: str = typer.Option("limit-cycle", help="limit-cycle (the nominal patient's periodic "
+                              "state, rescaled to each member's blood volume) or paper (the "
+                              "paper's start)."),
+    chunk_size: int = typer.Option(250, help="Members per kernel call and per row group."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+):
+    """Simulate a virtual cohort to steady state: one Parquet row per member."""
+    from popsim.cohort import CohortRequest, Progress, set_threads
+    from popsim.engine import SolverSettings
+    from popsim.errors import InputError
+    from popsim.runner import run_to_parquet
+    from cohorts.spec import load_spec
+
+    if grade is None and case is None:
+        grade = "severe"
+    if out is None:
+        out = Path(f"{grade}.parquet" if grade is not None else f"case-{case}.parquet")
+    if out.suffix != ".parquet":
+        raise InputError("out", "a path ending in .parquet", str(out))
+    request = CohortRequest(
+        n=n, grade=grade, case=case, valve=valve, seed=seed, spec=load_spec(spec),
+        sets=_parse_sets(set_), settings=SolverSettings(rtol=rtol, atol=atol),
+        steady_tol=steady_tol, max_beats=max_beats, start=start, chunk_size=chunk_size)
+    used = set_threads(threads)
+    progress = Progress(request.size, quiet=quiet, tty=sys.stderr.isatty(),
+                        write=lambda text: (sys.stderr.write(text), sys.stderr.flush()))
+    if not quiet:
+        print(f"popsim cohort: {request.size} members ({', '.join(request.groups)}), valve "
+              f"{request.valve.upper()}, seed {seed}, {used} threads -> {out}", file=sys.stderr)
+    try:
+        run_to_parquet(request, out, resume=resume, progress=progress,
+                       command=" ".join(["popsim", *sys.argv[1:]]))
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished chunks are kept in {out}.parts; rerun the same "
+              "command with --resume to complete it", file=sys.stderr)
+        sys.exit(130)
+    if not quiet:
+        print(f"wrote {out}", file=sys.stderr)
 
 
 def _fail(message: str) -> None:

@@ -15,8 +15,10 @@ from kernels.summary import N_SUMMARIES
 @njit(parallel=True, cache=True)
 def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                     error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-                    max_steps_per_beat, summaries, previous, counters, status, beats, change):
-    """Integrate every column of params[parameter, member] (see simulate_member).
+                    max_steps_per_beat, starts, summaries, previous, counters, status, beats,
+                    change):
+    """Integrate every column of params[parameter, member] (see simulate_member), member m
+    from the state starts[m] (NaN first entry: the paper's start).
 
     Outputs, one row per member: summaries and previous (N_SUMMARIES), counters (N_COUNTERS),
     status, beats, change."""
@@ -28,7 +30,7 @@ def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_d
         st, nb, ch = simulate_member(
             p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order, rtol,
             atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat,
-            summaries[m], previous[m], counters[m], False, wave, wave_count)
+            starts[m], summaries[m], previous[m], counters[m], False, wave, wave_count)
         status[m] = st
         beats[m] = nb
         change[m] = ch

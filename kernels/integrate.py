@@ -92,10 +92,12 @@ def record_point(t, y, held, wave, wave_count):
 @njit(cache=True)
 def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
                     rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-                    max_steps_per_beat, summary_out, previous_out, counters_out,
+                    max_steps_per_beat, y_start, summary_out, previous_out, counters_out,
                     record, wave, wave_count):
     """Simulate one member to the end of its last beat.
 
+    y_start is the state at the start of the first beat; NaN in its first entry means the
+    paper's start (initial_state).
     Runs at least n_beats_min and at most n_beats_max beats, stopping early once the largest
     beat-to-beat relative change of the summary is at most steady_tol (steady_tol <= 0: run
     exactly n_beats_max). Fills summary_out (last beat), previous_out (the beat before) and
@@ -137,7 +139,11 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     else:
         ar_open = area_ratio(c[L.STOP_OPEN_AO], c[L.AREA_RATIO_NORM])
 
-    initial_state(p, c, y)
+    if math.isnan(y_start[0]):
+        initial_state(p, c, y)
+    else:
+        for j in range(L.N_STATES):
+            y[j] = y_start[j]
     evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
     if valve_model != L.M1:
         initial_holds(y, aux_stages, c, held)

@@ -61,31 +61,43 @@ def _tableau_args(settings: SolverSettings):
     return (tab.c, tab.a, tab.b, tab.b_error, tab.dense, tab.error_order)
 
 
+def paper_starts(n_members: int) -> np.ndarray:
+    """Start states meaning "the paper's start" for every member."""
+    return np.full((n_members, layout.N_STATES), np.nan)
+
+
 def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
-               beats_min: int, beats_max: int, steady_tol: float) -> dict:
+               beats_min: int, beats_max: int, steady_tol: float,
+               starts: np.ndarray | None = None) -> dict:
     """Integrate every member (column) of params; returns the kernel's output arrays."""
     params = np.ascontiguousarray(params, dtype=np.float64)
-    out = allocate_outputs(params.shape[1])
+    n = params.shape[1]
+    starts = paper_starts(n) if starts is None else np.ascontiguousarray(starts, np.float64)
+    out = allocate_outputs(n)
     simulate_cohort(params, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
                     settings.fixed_step, beats_min, beats_max, steady_tol,
-                    settings.max_steps_per_beat, out["summaries"], out["previous"],
+                    settings.max_steps_per_beat, starts, out["summaries"], out["previous"],
                     out["counters"], out["status"], out["beats"], out["change"])
     return out
 
 
 def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: SolverSettings,
-                             beats: int, max_rows: int = 400_000):
-    """One member for exactly ``beats`` beats, recording the last beat's accepted points."""
+                             beats: int, max_rows: int = 400_000, start=None,
+                             steady_tol: float = 0.0, beats_min: int | None = None):
+    """One member, recording the last beat's accepted points: exactly ``beats`` beats, or with
+    steady_tol > 0 from beats_min up to ``beats`` until the beat-to-beat change is below it."""
     p = np.ascontiguousarray(vector, dtype=np.float64)
     summary = np.full(N_SUMMARIES, np.nan)
     previous = np.full(N_SUMMARIES, np.nan)
     counters = np.zeros(4, dtype=np.int64)
     wave = np.empty((max_rows, N_WAVE_COLUMNS))
     wave_count = np.zeros(1, dtype=np.int64)
+    y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
     status, n_beats, change = simulate_member(
         p, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
-        settings.fixed_step, beats, beats, 0.0, settings.max_steps_per_beat, summary,
-        previous, counters, True, wave, wave_count)
+        settings.fixed_step, beats if beats_min is None else beats_min, beats, steady_tol,
+        settings.max_steps_per_beat, y_start, summary, previous, counters, True, wave,
+        wave_count)
     return dict(summaries=summary[None], previous=previous[None], counters=counters[None],
                 status=np.array([status]), beats=np.array([n_beats]), change=np.array([change]),
                 wave=wave[: wave_count[0]])

@@ -1,0 +1,60 @@
+"""Draw a cohort's varying parameters from its definition: one array per parameter."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cohorts.spec import CohortSpec, ParameterDistribution
+from popsim.errors import InputError
+from popsim.parameters import PARAMETER_INDEX
+
+MAX_REDRAWS = 200
+
+
+def _per_member(pair: tuple[float, float], male: np.ndarray) -> np.ndarray:
+    return np.where(male, pair[1], pair[0])
+
+
+def _draw(dist: ParameterDistribution, male: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    low = _per_member(dist.low, male)
+    high = _per_member(dist.high, male)
+    if dist.distribution == "uniform":
+        return rng.uniform(low, high)
+    mean = _per_member(dist.mean, male)
+    sd = _per_member(dist.sd, male)
+    if dist.distribution == "lognormal":
+        sigma = np.sqrt(np.log1p((sd / mean) ** 2))
+        mu = np.log(mean) - 0.5 * sigma**2
+
+        def draw(index):
+            return np.exp(rng.normal(mu[index], sigma[index]))
+    else:
+        def draw(index):
+            return rng.normal(mean[index], sd[index])
+    values = draw(np.arange(male.size))
+    for _ in range(MAX_REDRAWS):  # truncation by redrawing what falls outside [low, high]
+        outside = np.flatnonzero((values < low) | (values > high))
+        if outside.size == 0:
+            return values
+        values[outside] = draw(outside)
+    raise InputError(f"parameters.{dist.name}.low",
+                     "a range holding a fair share of the distribution", (dist.low, dist.high))
+
+
+def sample(spec: CohortSpec, n: int, rng: np.random.Generator,
+           nominal: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Sex (True: male) and the varying parameters of n members, in the definition's order.
+
+    A ``relative_to`` parameter is its draw times the other parameter (its sampled value, or
+    its nominal one when that is not varied)."""
+    male = rng.random(n) < spec.male_fraction
+    values: dict[str, np.ndarray] = {}
+    for dist in spec.parameters:
+        draw = _draw(dist, male, rng)
+        if dist.relative_to is not None:
+            base = values.get(dist.relative_to)
+            if base is None:
+                base = np.full(n, nominal[PARAMETER_INDEX[dist.relative_to]])
+            draw = draw * base
+        values[dist.name] = draw
+    return male, values

@@ -1,0 +1,157 @@
+"""Cohort definitions: TOML files that say which parameters vary, how, and on what source.
+
+A definition is read and validated in full before anything runs; every error names the field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from popsim.errors import InputError
+from popsim.parameters import PARAMETERS
+
+DEFAULT_SPEC = Path(__file__).with_name("adult_aortic_stenosis.toml")
+DISTRIBUTIONS = ("normal", "lognormal", "uniform")
+SEXES = ("female", "male")
+
+
+@dataclass(frozen=True)
+class ParameterDistribution:
+    """How one parameter is drawn. Values by sex are (female, male) pairs."""
+    name: str
+    distribution: str
+    mean: tuple[float, float] = (math.nan, math.nan)
+    sd: tuple[float, float] = (math.nan, math.nan)
+    low: tuple[float, float] = (-math.inf, -math.inf)
+    high: tuple[float, float] = (math.inf, math.inf)
+    relative_to: str | None = None
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class CohortSpec:
+    name: str
+    description: str
+    male_fraction: float
+    parameters: tuple[ParameterDistribution, ...] = field(default_factory=tuple)
+    text: str = ""  # the definition as written, for the output's metadata
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+
+def _by_sex(value, where: str) -> tuple[float, float]:
+    if isinstance(value, dict):
+        unknown = set(value) - set(SEXES)
+        if unknown or set(value) != set(SEXES):
+            raise InputError(where, "a number or a table {female = ..., male = ...}", value)
+        pair = (value["female"], value["male"])
+    else:
+        pair = (value, value)
+    try:
+        return float(pair[0]), float(pair[1])
+    except (TypeError, ValueError):
+        raise InputError(where, "a number", value) from None
+
+
+def _parameter(name: str, entry: dict) -> ParameterDistribution:
+    where = f"parameters.{name}"
+    if name not in PARAMETERS:
+        raise InputError(where, "a parameter of popsim.parameters.PARAMETER_TABLE", name)
+    if not isinstance(entry, dict):
+        raise InputError(where, "a table", entry)
+    known = {"distribution", "mean", "sd", "low", "high", "relative_to", "source", "unit"}
+    for key in entry:
+        if key not in known:
+            raise InputError(f"{where}.{key}", "one of " + ", ".join(sorted(known)), key)
+    kind = entry.get("distribution")
+    if kind not in DISTRIBUTIONS:
+        raise InputError(f"{where}.distribution", "one of " + ", ".join(DISTRIBUTIONS), kind)
+    relative_to = entry.get("relative_to")
+    if relative_to is not None and relative_to not in PARAMETERS:
+        raise InputError(f"{where}.relative_to", "a parameter name", relative_to)
+    low = _by_sex(entry.get("low", -math.inf), f"{where}.low")
+    high = _by_sex(entry.get("high", math.inf), f"{where}.high")
+    mean = sd = (math.nan, math.nan)
+    if kind == "uniform":
+        if not all(map(math.isfinite, low + high)):
+            raise InputError(f"{where}.low", "finite low and high for a uniform distribution")
+    else:
+        mean = _by_sex(entry.get("mean"), f"{where}.mean")
+        sd = _by_sex(entry.get("sd"), f"{where}.sd")
+        if not all(map(math.isfinite, mean)):
+            raise InputError(f"{where}.mean", "a finite number", entry.get("mean"))
+        if not all(s > 0 for s in sd):
+            raise InputError(f"{where}.sd", "a number > 0", entry.get("sd"))
+        if kind == "lognormal" and not all(m > 0 for m in mean):
+            raise InputError(f"{where}.mean", "a number > 0 for a lognormal", entry.get("mean"))
+    for i, sex in enumerate(SEXES):
+        if low[i] > high[i]:
+            raise InputError(f"{where}.low", f"at most high ({high[i]:g}) for {sex}", low[i])
+        if kind != "uniform" and not (low[i] <= mean[i] <= high[i]):
+            raise InputError(f"{where}.mean", f"inside [low, high] for {sex}", mean[i])
+    # the support of the draws: [low, high], or 8 sd around the mean where unbounded
+    support_low = min(low[i] if math.isfinite(low[i]) else
+                      (0.0 if kind == "lognormal" else mean[i] - 8 * sd[i]) for i in range(2))
+    support_high = max(high[i] if math.isfinite(high[i]) else mean[i] + 8 * sd[i]
+                       for i in range(2))
+    if relative_to is None:
+        param = PARAMETERS[name]
+        for value, end in ((support_low, "low"), (support_high, "high")):
+            if value == 0.0 and kind == "lognormal":
+                continue
+            try:
+                param.check(value)
+            except InputError:
+                bracket = "[" if param.low_inclusive else "("
+                raise InputError(f"{where}.{end}", f"inside the allowed range of {name}, "
+                                 f"{bracket}{param.low:g}, {param.high:g}] {param.unit}",
+                                 value) from None
+    elif not (support_low > 0 or kind == "lognormal"):
+        raise InputError(f"{where}.low", "a ratio > 0 (relative_to needs a positive factor)",
+                         support_low)
+    return ParameterDistribution(name, kind, mean, sd, low, high, relative_to,
+                                 str(entry.get("source", "")))
+
+
+def parse_spec(text: str, origin: str = "definition") -> CohortSpec:
+    """Parse and validate a cohort definition."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError("spec", f"valid TOML ({origin}: {err})") from None
+    known = {"cohort", "parameters"}
+    for key in data:
+        if key not in known:
+            raise InputError(key, "one of the tables [cohort], [parameters.NAME]", key)
+    head = data.get("cohort", {})
+    fraction = head.get("male_fraction", 0.5)
+    if not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
+        raise InputError("cohort.male_fraction", "a number in [0, 1]", fraction)
+    entries = data.get("parameters", {})
+    params = tuple(_parameter(name, entry) for name, entry in entries.items())
+    names = [p.name for p in params]
+    for p in params:
+        if p.relative_to is not None:
+            if p.relative_to == p.name:
+                raise InputError(f"parameters.{p.name}.relative_to", "another parameter")
+            if p.relative_to in names and names.index(p.relative_to) > names.index(p.name):
+                raise InputError(f"parameters.{p.name}.relative_to",
+                                 "a parameter defined above it", p.relative_to)
+    return CohortSpec(str(head.get("name", origin)), str(head.get("description", "")),
+                      float(fraction), params, text)
+
+
+def load_spec(path: str | Path | None = None) -> CohortSpec:
+    """Read a definition file (the default adult aortic-stenosis cohort when None)."""
+    path = Path(path) if path is not None else DEFAULT_SPEC
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError("spec", "a readable TOML file", f"{path}: {err.strerror or err}") \
+            from None
+    return parse_spec(text, str(path))

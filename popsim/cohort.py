@@ -1,0 +1,332 @@
+"""Virtual cohorts: sample members, start them near their limit cycle, run them in chunks to a
+periodic steady state, and write one Parquet row per member (resumable, atomic)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numba
+import numpy as np
+
+from cohorts.grades import GRADE_SOURCE, GRADES, band_midpoint, check_grade
+from cohorts.sampler import sample
+from cohorts.spec import CohortSpec, load_spec
+from kernels import layout
+from popsim import __version__
+from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
+from popsim.errors import InputError
+from popsim.model import CASES, VALVE_MODELS, angle_of_area_ratio, base_area_cm2, check_case
+from popsim.parameters import (
+    PARAMETER_INDEX, PARAMETER_NAMES, PARAMETER_TABLE, PARAMETERS, default_vector,
+)
+
+COHORT_RTOL = 3e-5   # beat summaries' own noise: ~0.02% here, up to ~3% at the paper's 1e-4
+COHORT_ATOL = 3e-7
+STEADY_TOL = 1e-3
+MAX_BEATS = 30
+MIN_BEATS = 2
+CHUNK_SIZE = 250
+START_STRATEGIES = ("limit-cycle", "paper")
+NOMINAL_BEATS = 40   # beats for the nominal patient's limit cycle (the start of every member)
+COMPLIANCES = (("p_as", layout.C_AS), ("p_sat", layout.C_SAT), ("p_svn", layout.C_SVN),
+               ("p_ps", layout.C_PS), ("p_pat", layout.C_PAT), ("p_pvn", layout.C_PVN))
+
+
+@dataclass(frozen=True)
+class CohortRequest:
+    n: int = 10_000
+    grade: str | None = "severe"
+    case: int | None = None
+    valve: str = "M3"
+    seed: int = 0
+    spec: CohortSpec = field(default_factory=load_spec)
+    sets: dict[str, float] = field(default_factory=dict)
+    settings: SolverSettings = field(default_factory=lambda: SolverSettings(
+        rtol=COHORT_RTOL, atol=COHORT_ATOL))
+    steady_tol: float = STEADY_TOL
+    min_beats: int = MIN_BEATS
+    max_beats: int = MAX_BEATS
+    start: str = "limit-cycle"
+    chunk_size: int = CHUNK_SIZE
+
+    def __post_init__(self):
+        if not isinstance(self.n, int) or self.n < 1:
+            raise InputError("n", "an integer >= 1", self.n)
+        if (self.grade is None) == (self.case is None):
+            raise InputError("grade", "given, or --case instead, not both")
+        if self.grade is not None:
+            check_grade(self.grade)
+        else:
+            check_case(self.case)
+        if self.valve.upper() not in VALVE_MODELS:
+            raise InputError("valve", "one of M1, M2, M3", self.valve)
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError("seed", "an integer >= 0", self.seed)
+        for name, value in self.sets.items():
+            if name not in PARAMETERS:
+                raise InputError("set", "NAME=VALUE with NAME a parameter of "
+                                 "popsim.parameters.PARAMETER_TABLE", name)
+            PARAMETERS[name].check(float(value))
+        if not (0 < self.steady_tol < 1):
+            raise InputError("steady-tol", "in (0, 1)", self.steady_tol)
+        if not (2 <= self.min_beats <= self.max_beats):
+            raise InputError("max-beats", f"an integer >= min beats ({self.min_beats}) >= 2",
+                             self.max_beats)
+        if self.start not in START_STRATEGIES:
+            raise InputError("start", "one of " + ", ".join(START_STRATEGIES), self.start)
+        if self.chunk_size < 1:
+            raise InputError("chunk-size", "an integer >= 1", self.chunk_size)
+
+    @property
+    def valve_code(self) -> int:
+        return VALVE_MODELS[self.valve.upper()]
+
+    @property
+    def groups(self) -> list[str]:
+        """Grade names, or the paper case as 'case N'."""
+        return check_grade(self.grade) if self.grade is not None else [f"case {self.case}"]
+
+    @property
+    def size(self) -> int:
+        return self.n * len(self.groups)
+
+    def fingerprint(self) -> dict:
+        """Everything that decides the rows: a resumed run must match it."""
+        return {
+            "popsim_version": __version__, "n": self.n, "grade": self.grade, "case": self.case,
+            "valve": self.valve.upper(), "seed": self.seed,
+            "definition_sha256": hashlib.sha256(self.spec.text.encode()).hexdigest(),
+            "sets": dict(sorted(self.sets.items())), "settings": asdict(self.settings),
+            "steady_tol": self.steady_tol, "min_beats": self.min_beats,
+            "max_beats": self.max_beats, "start": self.start, "chunk_size": self.chunk_size,
+        }
+
+
+@dataclass
+class Members:
+    """The sampled cohort, struct of arrays: params[parameter, member]."""
+    params: np.ndarray
+    starts: np.ndarray            # [member, state]
+    group: np.ndarray             # grade name or "case N" per member
+    male: np.ndarray
+    member_id: np.ndarray
+
+
+def _set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
+                 columns: slice) -> None:
+    """Aortic opening of the members in ``columns``: drawn in the grade's band (A_r for M1,
+    theta_max,AO with each member's own annulus for M2/M3), or the paper's case."""
+    n = params[:, columns].shape[1]
+    if group.startswith("case "):
+        _, _, ar_max, theta_max = CASES[int(group.split()[1])]
+        params[PARAMETER_INDEX["ar_max_ao"], columns] = ar_max
+        params[PARAMETER_INDEX["theta_max_ao"], columns] = theta_max
+        return
+    band = GRADES[group]
+    d_base = params[PARAMETER_INDEX["d_base_ao"], columns]
+    a_base = math.pi * (0.1 * d_base) ** 2 / 4
+    if band is None:
+        ratio = np.ones(n)
+    else:
+        area = rng.uniform(band[0], band[1], n)
+        if np.any(area > a_base):
+            raise InputError("d_base_ao", f"large enough for the {group} band (an annulus "
+                             f"below {math.sqrt(4 * band[1] / math.pi) * 10:.1f} mm cannot open "
+                             f"to {band[1]} cm2)")
+        ratio = area / a_base
+    theta_ref = params[PARAMETER_INDEX["theta_reference"], columns]
+    params[PARAMETER_INDEX["ar_max_ao"], columns] = ratio
+    one_minus_cos = np.sqrt(ratio) * (1 - np.cos(np.radians(theta_ref)))
+    params[PARAMETER_INDEX["theta_max_ao"], columns] = np.degrees(np.arccos(1 - one_minus_cos))
+
+
+def check_members(params: np.ndarray) -> None:
+    """Every member's parameters in range (vectorised check_vector): one line names the first
+    parameter out of range and how many members it affects."""
+    for param, row in zip(PARAMETER_TABLE, params):
+        ok = np.isfinite(row) & (row <= param.high) & (
+            (row >= param.low) if param.low_inclusive else (row > param.low))
+        if not ok.all():
+            bad = row[~ok][0]
+            bracket = "[" if param.low_inclusive else "("
+            raise InputError(param.name, f"in {bracket}{param.low:g}, {param.high:g}] "
+                             f"{param.unit} for every member ({(~ok).sum()} outside)", float(bad))
+    get = lambda name: params[PARAMETER_INDEX[name]]  # noqa: E731
+    for v in layout.VALVE_NAMES:
+        if np.any(get(f"theta_min_{v}") >= get(f"theta_max_{v}")):
+            raise InputError(f"theta_min_{v}", f"below theta_max_{v} for every member")
+    for v in ("ao", "po"):
+        if np.any(get(f"d_sinus_{v}") <= get(f"d_base_{v}")):
+            raise InputError(f"d_sinus_{v}", f"above d_base_{v} for every member")
+    if np.any(get("t1_fraction") >= get("t2_fraction")):
+        raise InputError("t1_fraction", "below t2_fraction for every member")
+
+
+def circulating_volume(states: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """Blood volume of states[member, state] [mL]: chambers plus C P of every compliance."""
+    volume = states[:, layout.V_LA] + states[:, layout.V_LV] + states[:, layout.V_RA] \
+        + states[:, layout.V_RV]
+    for state_name, c_index in COMPLIANCES:
+        volume = volume + params[c_index] * states[:, layout.STATE_NAMES.index(state_name)]
+    return volume
+
+
+def start_volume(params: np.ndarray) -> np.ndarray:
+    """The volume the paper's start gives each member (its definition of circulating volume)."""
+    chambers = sum(params[PARAMETER_INDEX[n]] for n in
+                   ("v_la_start", "v_lv_start", "v_ra_start", "v_rv_start"))
+    return chambers + params[PARAMETER_INDEX["p_start"]] * sum(
+        params[c] for _, c in COMPLIANCES)
+
+
+def nominal_limit_cycle(request: CohortRequest, group: str) -> np.ndarray:
+    """State at a beat start on the limit cycle of the paper's patient with this group's
+    opening (the grade's mid-band area), run NOMINAL_BEATS beats."""
+    vector = default_vector()
+    for name, value in request.sets.items():
+        vector[PARAMETER_INDEX[name]] = value
+    if group.startswith("case "):
+        _, _, ar_max, theta_max = CASES[int(group.split()[1])]
+        vector[PARAMETER_INDEX["ar_max_ao"]] = ar_max
+        vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
+    else:
+        mid = band_midpoint(group)
+        a_base = base_area_cm2(vector[PARAMETER_INDEX["d_base_ao"]])
+        ratio = 1.0 if mid is None else min(mid / a_base, 1.0)
+        vector[PARAMETER_INDEX["ar_max_ao"]] = ratio
+        vector[PARAMETER_INDEX["theta_max_ao"]] = angle_of_area_ratio(ratio)
+    out = run_member_with_waveform(vector, request.valve_code, request.settings, NOMINAL_BEATS)
+    if out["status"][0] != layout.STATUS_OK:
+        raise RuntimeError(f"the nominal patient of {group} did not run: status "
+                           f"{out['status'][0]}")
+    return out["wave"][-1, 1:1 + layout.N_STATES].copy()
+
+
+def rescaled_starts(nominal: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """The nominal limit-cycle state for every member, volumes, pressures and flows scaled so
+    that each member's circulating volume is the one its definition gives (start_volume);
+    leaflet angles kept, clipped to the member's stops."""
+    n = params.shape[1]
+    states = np.tile(nominal, (n, 1))
+    scale = start_volume(params) / circulating_volume(states, params)
+    states[:, :layout.N_CIRCULATION_STATES] *= scale[:, None]
+    for v in range(layout.N_VALVES):
+        theta = layout.THETA_AO + 2 * v
+        low = np.radians(params[layout.THETA_MIN_AO + v])
+        high = np.radians(params[layout.THETA_MAX_AO + v])
+        states[:, theta] = np.clip(states[:, theta], low, high)
+    return states
+
+
+def build_members(request: CohortRequest) -> Members:
+    """All members, sampled up front from one generator seeded with the request's seed (so the
+    rows do not depend on chunking or threads)."""
+    rng = np.random.default_rng(request.seed)
+    nominal = default_vector()
+    groups = request.groups
+    total = request.size
+    params = np.tile(nominal[:, None], (1, total))
+    male = np.zeros(total, dtype=bool)
+    group = np.empty(total, dtype=object)
+    for g, name in enumerate(groups):
+        columns = slice(g * request.n, (g + 1) * request.n)
+        male[columns], values = sample(request.spec, request.n, rng, nominal)
+        for pname, column in values.items():
+            params[PARAMETER_INDEX[pname], columns] = column
+        for pname, value in request.sets.items():
+            params[PARAMETER_INDEX[pname], columns] = value
+        _set_opening(params, name, rng, columns)
+        group[columns] = name
+    check_members(params)
+    if request.start == "paper":
+        starts = np.full((total, layout.N_STATES), np.nan)
+    else:
+        starts = np.empty((total, layout.N_STATES))
+        for g, name in enumerate(groups):
+            columns = slice(g * request.n, (g + 1) * request.n)
+            starts[columns] = rescaled_starts(nominal_limit_cycle(request, name),
+                                              params[:, columns])
+    return Members(params, starts, group.astype(str), male, np.arange(total, dtype=np.int64))
+
+
+@dataclass
+class Progress:
+    """Members per second and time left: a live line on a terminal, plain lines otherwise."""
+    total: int
+    done: int = 0
+    quiet: bool = False
+    tty: bool = False
+    every_s: float = 10.0
+    write: Callable[[str], None] = print
+    _start: float = field(default_factory=time.monotonic)
+    _last: float = 0.0
+    _base: int = 0
+
+    def begin(self, already: int) -> None:
+        self.done = self._base = already
+        self._start = time.monotonic()
+
+    def update(self, finished: int, final: bool = False) -> None:
+        self.done += finished
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if not (final or self.tty or now - self._last >= self.every_s):
+            return
+        self._last = now
+        elapsed = max(now - self._start, 1e-9)
+        rate = (self.done - self._base) / elapsed
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        bar = "#" * filled + "-" * (width - filled)
+        text = (f"[{bar}] {self.done}/{self.total} members, {rate:.0f}/s, "
+                f"{'done in ' + _clock(elapsed) if final else _clock(left) + ' left'}")
+        if self.tty:
+            self.write("\r" + text + ("\n" if final else ""))
+        else:
+            self.write(text + "\n")
+
+
+def _clock(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 60}:{seconds % 60:02d}" if seconds >= 60 else f"{seconds} s"
+
+
+def run_chunk(request: CohortRequest, members: Members, lo: int, hi: int) -> dict:
+    """Integrate members lo..hi-1 to their steady state."""
+    return run_cohort(members.params[:, lo:hi], request.valve_code, request.settings,
+                      request.min_beats, request.max_beats, request.steady_tol,
+                      members.starts[lo:hi])
+
+
+def set_threads(threads: int | None) -> int:
+    limit = numba.config.NUMBA_NUM_THREADS
+    if threads is None:
+        return numba.get_num_threads()
+    if not (1 <= threads <= limit):
+        raise InputError("threads", f"an integer in [1, {limit}]", threads)
+    numba.set_num_threads(threads)
+    return threads
+
+
+def describe(request: CohortRequest) -> dict:
+    """The request as text for the output's metadata."""
+    return {
+        "fingerprint": request.fingerprint(),
+        "grades": {g: GRADES[g] for g in request.groups if g in GRADES},
+        "grade_source": GRADE_SOURCE,
+        "nominal_beats": NOMINAL_BEATS,
+    }
+
+
+__all__ = ["CohortRequest", "Members", "Progress", "build_members", "run_chunk", "describe",
+           "set_threads", "circulating_volume", "start_volume", "PARAMETER_NAMES"]

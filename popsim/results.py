@@ -1,0 +1,131 @@
+"""Cohort results as Parquet: one row per member, written chunk by chunk, resumable.
+
+While a run goes on, every finished chunk is a complete Parquet file of its own in
+``OUT.parts/`` (written to a temporary name and renamed, so a kill never leaves half a chunk),
+next to a manifest with the request's fingerprint. At the end the chunks become the row groups
+of ``OUT``, written to a temporary file and renamed into place: a file under the final name is
+always complete. ``--resume`` reads the manifest, keeps the chunks already there and computes the
+rest.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from kernels import layout
+from popsim.cohort import CohortRequest, Members, describe
+from popsim.engine import status_detail, status_name
+from popsim.errors import InputError
+from popsim.io import provenance, write_table_atomically
+from popsim.parameters import PARAMETER_NAMES, PARAMETERS
+from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES, SUMMARY_UNITS
+
+MANIFEST = "manifest.json"
+START_PREFIX = "start_"
+
+
+def column_units() -> dict[str, str]:
+    units = {"member_id": "", "grade": "", "valve_model": "", "sex": "", "status": "",
+             "status_detail": "", "n_beats": "beats", "converged": "",
+             "beat_to_beat_change": "1"}
+    units.update({name: PARAMETERS[name].unit for name in PARAMETER_NAMES})
+    state_units = {"v": "mL", "p": "mmHg", "q": "mL/s", "theta": "rad", "omega": "rad/s"}
+    for name in layout.STATE_NAMES:
+        units[START_PREFIX + name] = state_units[name.split("_")[0]]
+    units.update(SUMMARY_UNITS)
+    units.update({name: "1" for name in COUNTER_NAMES})
+    return units
+
+
+def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
+                out: dict) -> pa.Table:
+    """One chunk's rows: identity, status, every parameter, the start, every summary."""
+    codes = out["status"]
+    columns = {
+        "member_id": members.member_id[lo:hi],
+        "grade": members.group[lo:hi],
+        "valve_model": np.full(hi - lo, request.valve.upper()),
+        "sex": np.where(members.male[lo:hi], "male", "female"),
+        "status": np.array([status_name(c) for c in codes]),
+        "status_detail": np.array([status_detail(c) for c in codes]),
+        "n_beats": out["beats"],
+        "converged": codes == layout.STATUS_OK,
+        "beat_to_beat_change": out["change"],
+    }
+    for i, name in enumerate(PARAMETER_NAMES):
+        columns[name] = members.params[i, lo:hi]
+    for j, name in enumerate(layout.STATE_NAMES):
+        columns[START_PREFIX + name] = members.starts[lo:hi, j]
+    for j, name in enumerate(SUMMARY_NAMES):
+        columns[name] = out["summaries"][:, j]
+    for j, name in enumerate(COUNTER_NAMES):
+        columns[name] = out["counters"][:, j]
+    return pa.table({k: pa.array(v) for k, v in columns.items()})
+
+
+class ChunkStore:
+    """The ``OUT.parts/`` directory of a run in progress."""
+
+    def __init__(self, out: Path, request: CohortRequest, resume: bool):
+        self.out = Path(out)
+        self.dir = self.out.with_name(self.out.name + ".parts")
+        self.fingerprint = request.fingerprint()
+        manifest = self.dir / MANIFEST
+        if self.dir.exists() and not resume:
+            raise InputError("resume", f"given to continue the interrupted run in {self.dir} "
+                             "(or remove that directory to start again)")
+        if resume and manifest.exists():
+            saved = json.loads(manifest.read_text())
+            for key, value in self.fingerprint.items():
+                if json.dumps(saved.get(key), sort_keys=True) != json.dumps(value,
+                                                                             sort_keys=True):
+                    raise InputError("resume", f"the same request as the run in {self.dir} "
+                                     f"({key} was {saved.get(key)!r})", value)
+        elif resume and not self.dir.exists() and self.out.exists():
+            raise InputError("resume", f"an interrupted run: {self.out} is already complete")
+        self.dir.mkdir(parents=True, exist_ok=True)
+        if not manifest.exists():
+            tmp = manifest.with_suffix(".tmp")
+            tmp.write_text(json.dumps(self.fingerprint, indent=1, sort_keys=True))
+            tmp.replace(manifest)
+
+    def path(self, index: int) -> Path:
+        return self.dir / f"chunk-{index:06d}.parquet"
+
+    def done(self, n_chunks: int) -> set[int]:
+        return {i for i in range(n_chunks) if self.path(i).exists()}
+
+    def save(self, index: int, table: pa.Table) -> None:
+        write_table_atomically(table, self.path(index))
+
+    def finish(self, n_chunks: int, metadata: dict[str, str]) -> None:
+        """All chunks as the row groups of the final file, renamed into place."""
+        first = pq.read_table(self.path(0))
+        schema = first.schema.with_metadata({k.encode(): v.encode()
+                                             for k, v in metadata.items()})
+        tmp = self.out.with_name(f".{self.out.name}.partial")
+        with pq.ParquetWriter(tmp, schema) as writer:
+            for i in range(n_chunks):
+                table = first if i == 0 else pq.read_table(self.path(i))
+                writer.write_table(table.cast(schema), row_group_size=max(table.num_rows, 1))
+        tmp.replace(self.out)
+        shutil.rmtree(self.dir)
+
+
+def output_metadata(request: CohortRequest, command: str | None = None) -> dict[str, str]:
+    meta = {f"popsim.{k}": v for k, v in provenance().items()}
+    if command is not None:
+        meta["popsim.command"] = command
+    meta.update({
+        "popsim.units": json.dumps(column_units()),
+        "popsim.cohort_definition": request.spec.text,
+        "popsim.seed": str(request.seed),
+        "popsim.request": json.dumps(describe(request)),
+    })
+    return meta

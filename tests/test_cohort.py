@@ -1,0 +1,241 @@
+"""Cohorts: definitions, sampling, determinism, Parquet output, resume, failures, bad input."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from cohorts.sampler import sample
+from cohorts.spec import load_spec, parse_spec
+from kernels import layout as L
+from popsim.cohort import (
+    CohortRequest, build_members, circulating_volume, run_chunk, start_volume,
+)
+from popsim.errors import InputError
+from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, default_vector
+from popsim.results import chunk_table
+from popsim.runner import run_to_parquet
+from popsim.summaries import SUMMARY_NAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def popsim(*args, cwd=None):
+    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *args],
+                          capture_output=True, text=True, timeout=900, cwd=cwd,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+@pytest.fixture(scope="module")
+def small_cohort(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cohort") / "severe.parquet"
+    request = CohortRequest(n=24, grade="severe", chunk_size=10, seed=3)
+    run_to_parquet(request, out)
+    return request, out
+
+
+def test_schema_and_metadata(small_cohort):
+    request, out = small_cohort
+    frame = pd.read_parquet(out)
+    assert len(frame) == 24 and list(frame.member_id) == list(range(24))
+    for column in ("member_id", "grade", "valve_model", "sex", "status", "status_detail",
+                   "n_beats", "converged", *PARAMETER_NAMES, *SUMMARY_NAMES):
+        assert column in frame.columns, column
+    assert set(frame.grade) == {"severe"} and set(frame.valve_model) == {"M3"}
+    assert set(frame.sex) <= {"female", "male"}
+    assert set(frame.status) <= {"ok", "not_converged", "failed"}
+    assert frame.ao_open_area_cm2.between(0.6, 1.0).all()
+    meta = pq.read_schema(out).metadata
+    units = json.loads(meta[b"popsim.units"])
+    assert units["d_base_ao"] == "mm" and units["ao_mean_gradient_mmhg"] == "mmHg"
+    assert meta[b"popsim.popsim_version"] and meta[b"popsim.cpu"]
+    assert meta[b"popsim.seed"] == b"3"
+    assert b"[parameters.d_base_ao]" in meta[b"popsim.cohort_definition"]
+    assert pq.ParquetFile(out).num_row_groups == 3  # one per chunk
+    assert not out.with_name(out.name + ".parts").exists()
+
+
+def test_same_seed_same_rows_whatever_threads_and_chunks(tmp_path):
+    base = dict(n=12, grade="moderate", seed=11, valve="M2")
+    before = numba.get_num_threads()
+    frames = []
+    try:
+        for threads, chunk in ((1, 12), (2, 5), (2, 12)):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            out = tmp_path / f"t{threads}c{chunk}.parquet"
+            run_to_parquet(CohortRequest(chunk_size=chunk, **base), out)
+            frames.append(pd.read_parquet(out))
+    finally:
+        numba.set_num_threads(before)
+    for other in frames[1:]:
+        pd.testing.assert_frame_equal(frames[0], other, check_exact=True)
+    different = CohortRequest(n=12, grade="moderate", seed=12, valve="M2")
+    assert not np.array_equal(build_members(different).params,
+                              build_members(CohortRequest(**base)).params)
+
+
+def test_killed_run_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
+    args = ["cohort", "--n", "60", "--grade", "mild", "--valve", "M1", "--chunk-size", "6",
+            "--seed", "5", "--quiet"]
+    whole = popsim(*args, "--out", str(tmp_path / "whole.parquet"))
+    assert whole.returncode == 0, whole.stderr
+    out = tmp_path / "killed.parquet"
+    parts = tmp_path / "killed.parquet.parts"
+    proc = subprocess.Popen([sys.executable, "-c", "import cli; cli.main()", *args, "--out",
+                             str(out)], env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and len(list(parts.glob("chunk-*.parquet"))) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    saved = len(list(parts.glob("chunk-*.parquet")))
+    assert 2 <= saved < 10 and not out.exists()
+    refused = popsim(*args, "--out", str(out))  # without --resume: refused, nothing lost
+    assert refused.returncode == 2 and "--resume" in refused.stderr
+    resumed = popsim(*args, "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    a, b = pd.read_parquet(tmp_path / "whole.parquet"), pd.read_parquet(out)
+    assert not b.member_id.duplicated().any()
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+def test_resume_refuses_a_different_request(tmp_path):
+    out = tmp_path / "x.parquet"
+    parts = out.with_name(out.name + ".parts")
+    store_request = CohortRequest(n=4, grade="mild", chunk_size=2, seed=1, valve="M1")
+    from popsim.results import ChunkStore
+    ChunkStore(out, store_request, resume=False)
+    assert parts.exists()
+    other = CohortRequest(n=4, grade="mild", chunk_size=2, seed=2, valve="M1")
+    with pytest.raises(InputError, match="seed"):
+        ChunkStore(out, other, resume=True)
+
+
+def test_member_reproduces_its_row(small_cohort):
+    _, out = small_cohort
+    run = popsim("simulate", "--member", f"{out}:5", "--json")
+    assert run.returncode == 0, run.stderr
+    record = json.loads(run.stdout)
+    row = pd.read_parquet(out).iloc[5]
+    assert record["beats"] == row.n_beats
+    for name in SUMMARY_NAMES:
+        if not math.isnan(row[name]):
+            assert record[name] == row[name], name
+
+
+def test_a_failing_member_is_flagged_and_the_rest_unaffected():
+    request = CohortRequest(n=6, grade="severe", seed=2, valve="M2")
+    members = build_members(request)
+    good = run_chunk(request, members, 0, 6)
+    members.params[L.C_AS, 3] = 1e-9  # an impossibly stiff sinus
+    request_fast_fail = CohortRequest(n=6, grade="severe", seed=2, valve="M2",
+                                      settings=request.settings.__class__(
+                                          rtol=request.settings.rtol,
+                                          atol=request.settings.atol,
+                                          max_steps_per_beat=20_000))
+    bad = run_chunk(request_fast_fail, members, 0, 6)
+    table = chunk_table(request, members, 0, 6, bad).to_pandas()
+    assert table.status[3] == "failed" and table.status_detail[3]
+    assert table.drop(index=3).status.isin(["ok", "not_converged"]).all()
+    keep = [0, 1, 2, 4, 5]
+    np.testing.assert_array_equal(bad["summaries"][keep], good["summaries"][keep])
+
+
+def test_sampled_parameters_follow_their_definitions():
+    spec = load_spec()
+    n = 20_000
+    male, values = sample(spec, n, np.random.default_rng(0), default_vector())
+    assert abs(male.mean() - spec.male_fraction) < 4 * math.sqrt(0.25 / n)
+    d = values["d_base_ao"]
+    for sex, mean, sd in ((True, 25.7, 2.7), (False, 22.9, 2.2)):
+        x = d[male == sex]
+        # truncated at [17, 32]: at most 1 sd beyond either end, so the moments barely move
+        assert x.mean() == pytest.approx(mean, abs=4 * sd / math.sqrt(x.size) + 0.05)
+        assert x.std() == pytest.approx(sd, rel=0.05)
+        assert x.min() >= 17.0 and x.max() <= 32.0
+    ratio = values["d_sinus_ao"] / d
+    assert ratio.mean() == pytest.approx(1.23, abs=0.005) and ratio.min() >= 1.08
+    np.testing.assert_allclose(values["h_cusp_mi"] / values["d_base_mi"], 0.71)
+    t = values["t_cusp_ao"]
+    assert t.min() >= 0.3 and t.max() <= 3.0 and t.mean() == pytest.approx(1.0, abs=0.1)
+    r = values["r_sar"]
+    assert r.min() >= 0.27 and r.max() <= 0.86
+    assert r.mean() == pytest.approx((0.27 + 0.86) / 2, abs=0.01)
+
+
+def test_grade_areas_and_blood_volume_of_the_starts():
+    request = CohortRequest(n=50, grade="all", seed=4, valve="M3")
+    members = build_members(request)
+    area = members.params[PARAMETER_INDEX["ar_max_ao"]] * math.pi * (
+        0.1 * members.params[PARAMETER_INDEX["d_base_ao"]]) ** 2 / 4
+    for grade, (low, high) in {"mild": (1.5, 2.0), "moderate": (1.0, 1.5),
+                               "severe": (0.6, 1.0), "critical": (0.3, 0.6)}.items():
+        chosen = area[members.group == grade]
+        assert chosen.size == 50 and chosen.min() >= low and chosen.max() < high
+    assert np.allclose(members.params[PARAMETER_INDEX["ar_max_ao"]][members.group == "none"], 1)
+    theta = np.radians(members.params[PARAMETER_INDEX["theta_max_ao"]])
+    ar = ((1 - np.cos(theta)) / (1 - np.cos(np.radians(75)))) ** 2
+    np.testing.assert_allclose(ar, members.params[PARAMETER_INDEX["ar_max_ao"]], rtol=1e-12)
+    np.testing.assert_allclose(circulating_volume(members.starts, members.params),
+                               start_volume(members.params), rtol=1e-12)
+
+
+def test_limit_cycle_start_needs_fewer_beats_than_the_papers():
+    beats = {}
+    for start in ("paper", "limit-cycle"):
+        request = CohortRequest(n=12, grade="severe", seed=9, valve="M2", start=start)
+        beats[start] = run_chunk(request, build_members(request), 0, 12)["beats"].mean()
+    assert beats["limit-cycle"] < beats["paper"]
+
+
+BAD_SPECS = {
+    "unknown parameter": ("[parameters.d_bse_ao]\ndistribution = 'uniform'\nlow = 1\n"
+                          "high = 2\n", "parameters.d_bse_ao"),
+    "negative diameter": ("[parameters.d_base_ao]\ndistribution = 'uniform'\nlow = -3\n"
+                          "high = 20\n", "parameters.d_base_ao.low"),
+    "low above high": ("[parameters.c_sat]\ndistribution = 'uniform'\nlow = 2\nhigh = 1\n",
+                       "parameters.c_sat.low"),
+    "unknown distribution": ("[parameters.c_sat]\ndistribution = 'gamma'\n",
+                             "parameters.c_sat.distribution"),
+    "not toml": ("[parameters.c_sat\n", "spec"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_SPECS)
+def test_bad_definitions_name_the_field(case):
+    text, field = BAD_SPECS[case]
+    with pytest.raises(InputError) as err:
+        parse_spec(text)
+    assert err.value.field == field
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--n", "0"], "--n"), (["--grade", "terrible"], "--grade"), (["--valve", "M9"], "--valve"),
+    (["--set", "d_base_ao=-4"], "d_base_ao"), (["--spec", "missing.toml"], "--spec"),
+    (["--threads", "0"], "--threads"), (["--case", "9"], "--case"),
+])
+def test_bad_cohort_input_is_one_line_and_writes_nothing(tmp_path, args, option):
+    run = popsim("cohort", *args, "--quiet", cwd=tmp_path)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0], run.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_spec_file_through_the_command_line(tmp_path):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(BAD_SPECS["negative diameter"][0])
+    run = popsim("cohort", "--spec", str(spec), "--n", "5", "--quiet", cwd=tmp_path)
+    assert run.returncode == 2 and "parameters.d_base_ao.low" in run.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
