@@ -182,8 +182,10 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
             evaluations += end
             if adaptive:
                 e_lv = (aux_stages[end, L.AUX_P_LV] - p[L.LV_P0]) / (y_new[L.V_LV] - p[L.LV_V0])
+                e_rv = (aux_stages[end, L.AUX_P_RV] - p[L.RV_P0]) / (y_new[L.V_RV] - p[L.RV_V0])
                 err = error_norm(tab_b_error, y, y_new, k, h_try, rtol, atol, n_active,
-                                 scratch_state, e_lv, aux_stages[end, L.AUX_DP_AO])
+                                 scratch_state, e_lv, aux_stages[end, L.AUX_DP_AO], e_rv,
+                                 aux_stages[end, L.AUX_DP_PO])
                 if not (err <= 1.0) or not all_finite(y_new):
                     rejected += 1
                     rejected_last = True

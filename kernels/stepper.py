@@ -39,9 +39,13 @@ def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model
 
 
 @hot_kernel
-def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv, dp_ao):
+def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv, dp_ao, e_rv,
+               dp_po):
     """RMS of the embedded error estimate h sum_i (b_i - b_hat_i) k_i over the active states,
-    scaled by atol + rtol max(|y|, |y_new|) (the norm of DifferentialEquations.jl)."""
+    scaled by atol + rtol max(|y|, |y_new|) (the norm of DifferentialEquations.jl), and over
+    the semilunar valves' gradients dP_AO = P_LV - P_AS and dP_PO = P_RV - P_PS (their error
+    e err(V) - err(P_sinus), e the ventricle's elastance at the step's end), scaled by
+    atol + rtol |dP| (README, "Error control on the semilunar gradients")."""
     n_stages = tab_b_error.shape[0]
     for j in range(n_active):
         scratch[j] = 0.0
@@ -54,10 +58,11 @@ def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv,
     for j in range(n_active):
         r = scratch[j] / (atol + rtol * max(abs(y[j]), abs(y_new[j])))
         total += r * r
-    dp_err = e_lv * scratch[L.V_LV] - scratch[L.P_AS]
-    r = dp_err / (atol + rtol * abs(dp_ao))
+    r = (e_lv * scratch[L.V_LV] - scratch[L.P_AS]) / (atol + rtol * abs(dp_ao))
     total += r * r
-    return math.sqrt(total / (n_active + 1))
+    r = (e_rv * scratch[L.V_RV] - scratch[L.P_PS]) / (atol + rtol * abs(dp_po))
+    total += r * r
+    return math.sqrt(total / (n_active + 2))
 
 
 @hot_kernel

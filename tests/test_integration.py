@@ -21,8 +21,7 @@ def test_beat_ten_against_beat_nine(model, case):
     tests/data/independent_reference.json finds the same drift (stroke volume +0.5 to +0.9 mL
     from beat 9 to 10): blood still moves between the systemic and pulmonary veins (time
     constants of seconds). The test asserts what holds: under 2% at beat 10, and under 0.5%
-    once the transient has decayed (25 beats, with tolerances tight enough that the beat
-    summaries' own noise, about 0.5% at rtol 1e-4, is below it)."""
+    once the transient has decayed (25 beats)."""
     result = simulate(model, case)
     assert result.beat_to_beat_change < 0.02
     for name, value in result.summary.items():
