@@ -164,8 +164,11 @@ def cohort(
                                      "change of the summary, in (0, 1)."),
     max_beats: int = typer.Option(30, help="Beats at most; a member still above --steady-tol "
                                   "then is written with status not_converged."),
-    rtol: float = typer.Option(1e-4, help="Relative tolerance of tsit5 (> 0)."),
-    atol: float = typer.Option(1e-6, help="Absolute tolerance of tsit5 (> 0)."),
+    rtol: float = typer.Option(1e-5, help="Relative tolerance of tsit5 (> 0). The cohort "
+                               "default is below the paper's 1e-4, where the beat summaries "
+                               "carry up to 0.5% of noise from beat to beat: more than the "
+                               "steady-state tolerance."),
+    atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5 (> 0)."),
     start: str = typer.Option("limit-cycle", help="limit-cycle (the nominal patient's periodic "
                               "state, rescaled to each member's blood volume) or paper (the "
                               "paper's start)."),

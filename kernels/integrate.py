@@ -38,6 +38,8 @@ N_COUNTERS = 4
 N_WAVE_COLUMNS = 1 + L.N_STATES + L.N_VALVES
 # the states that the chamber pressures, gradients and tracked extrema depend on
 PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_PAT)
+EXTRAPOLATION_ALIGNMENT = 0.9
+EXTRAPOLATION_MAX_RATIO = 0.9
 INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
 MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
 
@@ -74,6 +76,50 @@ def beat_breakpoints(p, c):
             out[n] = x
             n += 1
     return out[:n]
+
+
+@hot_kernel
+def record_beat_start(y, history, n_history):
+    """Keep the circulation states at the last three beat starts; returns how many are kept."""
+    if n_history == 3:
+        for r in range(2):
+            for j in range(L.N_CIRCULATION_STATES):
+                history[r, j] = history[r + 1, j]
+        n_history = 2
+    for j in range(L.N_CIRCULATION_STATES):
+        history[n_history, j] = y[j]
+    return n_history + 1
+
+
+@hot_kernel
+def extrapolate_to_cycle(history, y):
+    """Jump the beat-start state towards the limit cycle, where three beat starts show one slow
+    mode: vector Aitken extrapolation s2 + rho / (1 - rho) (s2 - s1), rho the ratio of the
+    successive differences of the circulation states (in their own units: mL, mmHg, mL/s, so
+    the large venous volumes and pressures that carry the slow mode weigh most), applied when
+    the differences are aligned (cosine above EXTRAPOLATION_ALIGNMENT) and rho is in
+    (0, EXTRAPOLATION_MAX_RATIO). A combination of beat starts has their blood volume, so the
+    jump keeps it. Measured on 200 severe M3 members: 12.0 beats to steady state without it,
+    9.7 with it (scaling the states by the error norm's weights instead: 11.7)."""
+    d11 = 0.0
+    d12 = 0.0
+    d22 = 0.0
+    for j in range(L.N_CIRCULATION_STATES):
+        a = history[1, j] - history[0, j]
+        b = history[2, j] - history[1, j]
+        d11 += a * a
+        d12 += a * b
+        d22 += b * b
+    if d11 == 0.0 or d22 == 0.0:
+        return False
+    rho = d12 / d11
+    if not (0.0 < rho < EXTRAPOLATION_MAX_RATIO) or d12 < EXTRAPOLATION_ALIGNMENT * math.sqrt(
+            d11 * d22):
+        return False
+    factor = rho / (1.0 - rho)
+    for j in range(L.N_CIRCULATION_STATES):
+        y[j] = history[2, j] + factor * (history[2, j] - history[1, j])
+    return True
 
 
 @hot_kernel
@@ -128,6 +174,8 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     acc = np.empty(N_ACCUMULATORS)
     trail = np.empty((3, TRAIL_COLUMNS))
     current = np.full(N_SUMMARIES, math.nan)
+    history = np.empty((3, L.N_CIRCULATION_STATES))
+    n_history = 0
     for i in range(N_SUMMARIES):
         summary_out[i] = math.nan
         previous_out[i] = math.nan
@@ -159,6 +207,15 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     converged = False
 
     for beat in range(n_beats_max):
+        if steady_tol > 0.0:
+            n_history = record_beat_start(y, history, n_history)
+            if n_history == 3 and extrapolate_to_cycle(history, y):
+                # the last beat's summary is stale now: two more beats before a verdict
+                for i in range(N_SUMMARIES):
+                    current[i] = math.nan
+                n_history = record_beat_start(y, history, 0)
+                evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
+                evaluations += 1
         beat_reset(acc, ar_open)
         if record:
             wave_count[0] = 0

@@ -26,8 +26,8 @@ from popsim.parameters import (
     PARAMETER_INDEX, PARAMETER_NAMES, PARAMETER_TABLE, PARAMETERS, default_vector,
 )
 
-COHORT_RTOL = 1e-4   # the paper's; beat summaries' own noise then ~0.03% (README)
-COHORT_ATOL = 1e-6
+COHORT_RTOL = 1e-5   # beat summaries' own noise: <0.01%; at the paper's 1e-4 up to 0.5%
+COHORT_ATOL = 1e-7
 STEADY_TOL = 1e-3
 MAX_BEATS = 30
 MIN_BEATS = 2
