@@ -83,62 +83,50 @@ def evaluate_rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
     rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache)
 
 
+@njit(cache=True, inline="always")
+def dense_weight(tab_dense, i, tau):
+    """b_i(tau) = sum_m dense[i, m] tau^(m+1) of the continuous extension."""
+    return tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
+        tab_dense[i, 2] + tau * tab_dense[i, 3])))
+
+
 @hot_kernel
 def interpolate_state(tab_dense, y, k, h, tau, out):
     """Continuous extension y(t + tau h) = y + h sum_i b_i(tau) k_i into out."""
-    n_stages = tab_dense.shape[0]
-    n = y.shape[0]
-    for j in range(n):
+    for j in range(y.shape[0]):
         out[j] = y[j]
-    for i in range(n_stages):
-        bi = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
-            tab_dense[i, 2] + tau * tab_dense[i, 3])))
-        if bi == 0.0:
-            continue
-        for j in range(n):
-            out[j] += h * bi * k[i, j]
+    for i in range(tab_dense.shape[0]):
+        bi = h * dense_weight(tab_dense, i, tau)
+        if bi != 0.0:
+            for j in range(y.shape[0]):
+                out[j] += bi * k[i, j]
 
 
 @hot_kernel
 def interpolate_components(tab_dense, y, k, h, tau, components, out):
     """The continuous extension of the listed components only (others in out untouched)."""
-    n_stages = tab_dense.shape[0]
     for j in components:
         out[j] = y[j]
-    for i in range(n_stages):
-        bi = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
-            tab_dense[i, 2] + tau * tab_dense[i, 3])))
-        if bi == 0.0:
-            continue
-        for j in components:
-            out[j] += h * bi * k[i, j]
+    for i in range(tab_dense.shape[0]):
+        bi = h * dense_weight(tab_dense, i, tau)
+        if bi != 0.0:
+            for j in components:
+                out[j] += bi * k[i, j]
 
 
 @hot_kernel
 def interpolate_component(tab_dense, y, k, h, tau, j):
     """One component of the continuous extension."""
-    n_stages = tab_dense.shape[0]
     value = y[j]
-    for i in range(n_stages):
-        bi = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
-            tab_dense[i, 2] + tau * tab_dense[i, 3])))
-        value += h * bi * k[i, j]
+    for i in range(tab_dense.shape[0]):
+        value += h * dense_weight(tab_dense, i, tau) * k[i, j]
     return value
 
 
 @hot_kernel
-def dense_weights(tab_dense, tau, out):
-    """b_i(tau) of the continuous extension (b_i(1) = b_i)."""
-    for i in range(tab_dense.shape[0]):
-        out[i] = tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (
-            tab_dense[i, 2] + tau * tab_dense[i, 3])))
-
-
-@hot_kernel
 def step_quadratures(weights, aux_stages, h, out):
-    """Integrals over the step of the first N_QUADRATURES algebraic outputs: the quadrature the
-    method applies to the state derivatives (weights b), or to a part tau of the step
-    (weights b_i(tau) of the continuous extension)."""
+    """Integrals over the step of the first N_QUADRATURES algebraic outputs, with the weights b
+    that the method applies to the state derivatives."""
     n_stages = weights.shape[0]
     for m in range(L.N_QUADRATURES):
         acc = 0.0

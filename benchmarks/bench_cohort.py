@@ -1,0 +1,93 @@
+"""Cohort benchmark: an M3 severe cohort end to end, on 1 and on 2 threads.
+
+    python benchmarks/bench_cohort.py [--n 2000] [--json out.json]
+
+Times popsim's kernel over the same sampled members with 1 and 2 threads (parallel efficiency
+= t1 / (2 t2)), the whole `popsim cohort` path (sampling, start states, kernel, Parquet) in a
+fresh process, and compile time apart (a fresh process with an empty cache). It also counts
+the beats each member needs from the paper's start and from popsim's limit-cycle start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numba
+import numpy as np
+
+from popsim.cohort import CohortRequest, build_members, run_chunk
+
+
+def kernel_seconds(request, members, threads: int) -> tuple[float, dict]:
+    numba.set_num_threads(threads)
+    run_chunk(request, members, 0, min(4, request.size))  # compiled or loaded: not timed
+    start = time.perf_counter()
+    out = run_chunk(request, members, 0, request.size)
+    return time.perf_counter() - start, out
+
+
+def end_to_end(n: int, cache_dir: str | None) -> float:
+    with tempfile.TemporaryDirectory() as work:
+        env = dict(os.environ)
+        if cache_dir is not None:
+            env["NUMBA_CACHE_DIR"] = cache_dir
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import cli; cli.main()", "cohort", "--n", str(n),
+                        "--grade", "severe", "--quiet", "--out",
+                        os.path.join(work, "out.parquet")], env=env, check=True,
+                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=2000)
+    parser.add_argument("--json", dest="json_path")
+    args = parser.parse_args()
+    request = CohortRequest(n=args.n, grade="severe", valve="M3", seed=0)
+    members = build_members(request)
+    t1, out = kernel_seconds(request, members, 1)
+    t2, out2 = kernel_seconds(request, members, min(2, numba.config.NUMBA_NUM_THREADS))
+    assert np.array_equal(out["summaries"], out2["summaries"], equal_nan=True)
+    paper = CohortRequest(n=min(args.n, 200), grade="severe", valve="M3", seed=0, start="paper")
+    paper_beats = run_chunk(paper, build_members(paper), 0, paper.size)["beats"].mean()
+    with tempfile.TemporaryDirectory() as cold:
+        whole_cold = end_to_end(20, cold)
+    whole = end_to_end(args.n, None)
+    report = {
+        "n": args.n, "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(), "numba": numba.__version__,
+        "kernel_1_thread_s": t1, "kernel_2_threads_s": t2,
+        "parallel_efficiency": t1 / (2 * t2),
+        "members_per_s_2_threads": args.n / t2,
+        "end_to_end_s": whole, "projected_10000_s": whole * 10_000 / args.n,
+        "beats_mean_limit_cycle_start": float(out["beats"].mean()),
+        "beats_mean_paper_start": float(paper_beats),
+        "not_converged": int((out["status"] != 0).sum()),
+        "compile_and_20_members_fresh_cache_s": whole_cold,
+    }
+    print(f"popsim cohort benchmark: M3, severe, n = {args.n}, this machine ({os.cpu_count()} cpus)")
+    print(f"command: python benchmarks/bench_cohort.py --n {args.n}")
+    print(f"kernel, 1 thread: {t1:.1f} s; 2 threads: {t2:.1f} s; parallel efficiency "
+          f"{report['parallel_efficiency']:.0%}; {report['members_per_s_2_threads']:.0f} members/s")
+    print(f"popsim cohort end to end (cached kernels): {whole:.1f} s, "
+          f"projected {report['projected_10000_s']:.0f} s for 10,000 members")
+    print(f"beats to steady state (0.1%): {report['beats_mean_limit_cycle_start']:.1f} from the "
+          f"limit-cycle start, {report['beats_mean_paper_start']:.1f} from the paper's start; "
+          f"{report['not_converged']} of {args.n} not converged in 30 beats")
+    print(f"compile apart: a fresh process with an empty cache takes {whole_cold:.0f} s for 20 "
+          "members (almost all of it compiling)")
+    if args.json_path:
+        with open(args.json_path, "w") as fh:
+            json.dump(report, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
