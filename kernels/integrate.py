@@ -135,6 +135,134 @@ def record_point(t, y, held, wave, wave_count):
     wave_count[0] = row + 1
 
 
+@hot_kernel
+def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
+                   rtol, atol, dt_fixed, max_steps_per_beat, n_active, min_step, breakpoints,
+                   y, y_new, k, aux_stages, scratch_state, scratch_aux, cache, held, kinds, taus,
+                   quad, acc, trail, n_trail, h, tally, record, wave, wave_count):
+    """One beat, t from 0 to T: steps, stops, quadratures and extrema into acc; counters into
+    tally. Compiled without reference counting, like everything it calls (kernels/jit.py).
+    Returns (status, the next step size, the trail length)."""
+    n_stages = tab_c.shape[0]
+    end = n_stages - 1
+    adaptive = error_order > 0
+    t = 0.0
+    bp_index = 0
+    beat_steps = 0
+    rejected_last = False
+    while bp_index < breakpoints.shape[0]:
+        t_break = breakpoints[bp_index]
+        remaining = t_break - t
+        h_try = h if adaptive else dt_fixed
+        lands = False
+        if h_try >= remaining * (1.0 - 1e-12):
+            h_try = remaining
+            lands = True
+        rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, c, held, valve_model,
+                cache)
+        tally[C_RHS_EVALUATIONS] += end
+        if adaptive:
+            e_lv = (aux_stages[end, L.AUX_P_LV] - p[L.LV_P0]) / (y_new[L.V_LV] - p[L.LV_V0])
+            e_rv = (aux_stages[end, L.AUX_P_RV] - p[L.RV_P0]) / (y_new[L.V_RV] - p[L.RV_V0])
+            err = error_norm(tab_b_error, y, y_new, k, h_try, rtol, atol, n_active,
+                             scratch_state, e_lv, aux_stages[end, L.AUX_DP_AO], e_rv,
+                             aux_stages[end, L.AUX_DP_PO])
+            if not (err <= 1.0) or not all_finite(y_new):
+                tally[C_REJECTED] += 1
+                rejected_last = True
+                if math.isfinite(err):
+                    h = h_try * max(MAX_SHRINK,
+                                    SAFETY * math.exp(-math.log(err) / (error_order + 1.0)))
+                else:
+                    h = h_try * MAX_SHRINK
+                if h < min_step:
+                    return (L.STATUS_STEP_UNDERFLOW if math.isfinite(err)
+                            else L.STATUS_NONFINITE), h, n_trail
+                continue
+            h_next = h_try * step_factor(err, error_order, rejected_last)
+            rejected_last = False
+        else:
+            if not all_finite(y_new):
+                return L.STATUS_NONFINITE, h, n_trail
+            h_next = dt_fixed
+        h_used = h_try
+        t_new = t_break if lands else t + h_try
+
+        if valve_model != L.M1:
+            tau_first = 2.0
+            for v in range(L.N_VALVES):
+                kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], c, held)
+                if kinds[v] == NO_EVENT:
+                    continue
+                if (kinds[v] == IMPACT_OPEN or kinds[v] == IMPACT_CLOSED) and \
+                        impact_within_tolerance(v, kinds[v], y_new, c, rtol, atol):
+                    taus[v] = 1.0
+                else:
+                    taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
+                                           scratch_state, scratch_aux)
+                tau_first = min(tau_first, taus[v])
+            if tau_first < 1.0 - 1e-9:
+                # redo the step to end at the first located event
+                h_used = tau_first * h_try
+                lands = False
+                t_new = t + h_used
+                if h_used <= min_step:
+                    h_used = 0.0
+                    t_new = t
+                    for j in range(L.N_STATES):
+                        y_new[j] = y[j]
+                    for j in range(L.N_AUX):
+                        aux_stages[end, j] = aux_stages[0, j]
+                    for i in range(L.N_QUADRATURES):
+                        quad[i] = 0.0
+                else:
+                    rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
+                            valve_model, cache)
+                    tally[C_RHS_EVALUATIONS] += end
+                    step_quadratures(tab_b, aux_stages, h_used, quad)
+                confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
+            else:
+                step_quadratures(tab_b, aux_stages, h_used, quad)
+            if tau_first <= 1.0:
+                for v in range(L.N_VALVES):
+                    if kinds[v] != NO_EVENT:
+                        apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
+                                    held)
+                        tally[C_EVENTS] += 1
+                evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
+                             valve_model, cache)
+                tally[C_RHS_EVALUATIONS] += 1
+        else:
+            step_quadratures(tab_b, aux_stages, h_used, quad)
+
+        beat_integrate(quad, h_used, aux_stages[0, L.AUX_DP_AO], aux_stages[end, L.AUX_DP_AO],
+                       acc)
+        if h_used > 0.0:  # the midpoint of the step, on its continuous extension
+            interpolate_components(tab_dense, y, k, h_used, 0.5, PRESSURE_STATES,
+                                   scratch_state)
+            valve_pressure_differences(t + 0.5 * h_used, scratch_state, p, c, scratch_aux, 0)
+            n_trail = observe_tracked(t + 0.5 * h_used, scratch_state, scratch_aux, 0, acc,
+                                      trail, n_trail)
+        t = t_new
+        for j in range(L.N_STATES):
+            y[j] = y_new[j]
+            k[0, j] = k[end, j]
+        for j in range(L.N_AUX):
+            aux_stages[0, j] = aux_stages[end, j]
+        n_trail = observe_tracked(t, y, aux_stages, 0, acc, trail, n_trail)
+        observe_aortic_jet(aux_stages, 0, c, acc)
+        if record:
+            record_point(t, y, held, wave, wave_count)
+        tally[C_STEPS] += 1
+        beat_steps += 1
+        h = h_next
+        if lands:
+            bp_index += 1
+        if beat_steps > max_steps_per_beat:
+            return L.STATUS_TOO_MANY_STEPS, h, n_trail
+    return L.STATUS_OK, h, n_trail
+
+
 @njit(cache=True)
 def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
                     rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
@@ -196,10 +324,7 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     if valve_model != L.M1:
         initial_holds(y, aux_stages, c, held)
         evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
-    evaluations = 2
-    steps = 0
-    rejected = 0
-    events = 0
+    counters_out[C_RHS_EVALUATIONS] = 2
     h = INITIAL_STEP if adaptive else dt_fixed
     status = L.STATUS_OK
     change = math.inf
@@ -215,130 +340,18 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                     current[i] = math.nan
                 n_history = record_beat_start(y, history, 0)
                 evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
-                evaluations += 1
+                counters_out[C_RHS_EVALUATIONS] += 1
         beat_reset(acc, ar_open)
         if record:
             wave_count[0] = 0
             record_point(0.0, y, held, wave, wave_count)
         n_trail = observe_tracked(0.0, y, aux_stages, 0, acc, trail, 0)
         observe_aortic_jet(aux_stages, 0, c, acc)
-        t = 0.0
-        bp_index = 0
-        beat_steps = 0
-        rejected_last = False
-        while bp_index < breakpoints.shape[0]:
-            t_break = breakpoints[bp_index]
-            remaining = t_break - t
-            h_try = h if adaptive else dt_fixed
-            lands = False
-            if h_try >= remaining * (1.0 - 1e-12):
-                h_try = remaining
-                lands = True
-            rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, c, held, valve_model,
-                    cache)
-            evaluations += end
-            if adaptive:
-                e_lv = (aux_stages[end, L.AUX_P_LV] - p[L.LV_P0]) / (y_new[L.V_LV] - p[L.LV_V0])
-                e_rv = (aux_stages[end, L.AUX_P_RV] - p[L.RV_P0]) / (y_new[L.V_RV] - p[L.RV_V0])
-                err = error_norm(tab_b_error, y, y_new, k, h_try, rtol, atol, n_active,
-                                 scratch_state, e_lv, aux_stages[end, L.AUX_DP_AO], e_rv,
-                                 aux_stages[end, L.AUX_DP_PO])
-                if not (err <= 1.0) or not all_finite(y_new):
-                    rejected += 1
-                    rejected_last = True
-                    if math.isfinite(err):
-                        h = h_try * max(MAX_SHRINK,
-                                        SAFETY * math.exp(-math.log(err) / (error_order + 1.0)))
-                    else:
-                        h = h_try * MAX_SHRINK
-                    if h < min_step:
-                        status = L.STATUS_STEP_UNDERFLOW if math.isfinite(err) \
-                            else L.STATUS_NONFINITE
-                        break
-                    continue
-                h_next = h_try * step_factor(err, error_order, rejected_last)
-                rejected_last = False
-            else:
-                if not all_finite(y_new):
-                    status = L.STATUS_NONFINITE
-                    break
-                h_next = dt_fixed
-            h_used = h_try
-            t_new = t_break if lands else t + h_try
-
-            if valve_model != L.M1:
-                tau_first = 2.0
-                for v in range(L.N_VALVES):
-                    kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], c, held)
-                    if kinds[v] == NO_EVENT:
-                        continue
-                    if (kinds[v] == IMPACT_OPEN or kinds[v] == IMPACT_CLOSED) and \
-                            impact_within_tolerance(v, kinds[v], y_new, c, rtol, atol):
-                        taus[v] = 1.0
-                    else:
-                        taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
-                                               scratch_state, scratch_aux)
-                    tau_first = min(tau_first, taus[v])
-                if tau_first < 1.0 - 1e-9:
-                    # redo the step to end at the first located event
-                    h_used = tau_first * h_try
-                    lands = False
-                    t_new = t + h_used
-                    if h_used <= min_step:
-                        h_used = 0.0
-                        t_new = t
-                        for j in range(L.N_STATES):
-                            y_new[j] = y[j]
-                        for j in range(L.N_AUX):
-                            aux_stages[end, j] = aux_stages[0, j]
-                        for i in range(L.N_QUADRATURES):
-                            quad[i] = 0.0
-                    else:
-                        rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
-                                valve_model, cache)
-                        evaluations += end
-                        step_quadratures(tab_b, aux_stages, h_used, quad)
-                    confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
-                else:
-                    step_quadratures(tab_b, aux_stages, h_used, quad)
-                if tau_first <= 1.0:
-                    for v in range(L.N_VALVES):
-                        if kinds[v] != NO_EVENT:
-                            apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
-                                        held)
-                            events += 1
-                    evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
-                                 valve_model, cache)
-                    evaluations += 1
-            else:
-                step_quadratures(tab_b, aux_stages, h_used, quad)
-
-            beat_integrate(quad, h_used, aux_stages[0, L.AUX_DP_AO], aux_stages[end, L.AUX_DP_AO],
-                           acc)
-            if h_used > 0.0:  # the midpoint of the step, on its continuous extension
-                interpolate_components(tab_dense, y, k, h_used, 0.5, PRESSURE_STATES,
-                                       scratch_state)
-                valve_pressure_differences(t + 0.5 * h_used, scratch_state, p, c, scratch_aux, 0)
-                n_trail = observe_tracked(t + 0.5 * h_used, scratch_state, scratch_aux, 0, acc,
-                                          trail, n_trail)
-            t = t_new
-            for j in range(L.N_STATES):
-                y[j] = y_new[j]
-                k[0, j] = k[end, j]
-            for j in range(L.N_AUX):
-                aux_stages[0, j] = aux_stages[end, j]
-            n_trail = observe_tracked(t, y, aux_stages, 0, acc, trail, n_trail)
-            observe_aortic_jet(aux_stages, 0, c, acc)
-            if record:
-                record_point(t, y, held, wave, wave_count)
-            steps += 1
-            beat_steps += 1
-            h = h_next
-            if lands:
-                bp_index += 1
-            if beat_steps > max_steps_per_beat:
-                status = L.STATUS_TOO_MANY_STEPS
-                break
+        status, h, n_trail = integrate_beat(
+            p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order, rtol,
+            atol, dt_fixed, max_steps_per_beat, n_active, min_step, breakpoints, y, y_new, k,
+            aux_stages, scratch_state, scratch_aux, cache, held, kinds, taus, quad, acc, trail,
+            n_trail, h, counters_out, record, wave, wave_count)
         if status != L.STATUS_OK:
             break
         beats_run = beat + 1
@@ -351,10 +364,6 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                 converged = True
                 break
 
-    counters_out[C_STEPS] = steps
-    counters_out[C_REJECTED] = rejected
-    counters_out[C_RHS_EVALUATIONS] = evaluations
-    counters_out[C_EVENTS] = events
     if status != L.STATUS_OK:
         return status, beats_run, change
     for i in range(N_SUMMARIES):
