@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
 import typer
 
 try:  # typer >= 0.20 carries its own copy of click
@@ -28,7 +29,8 @@ app = typer.Typer(
 
 OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol",
                  "parameter-set", "set", "waveform", "member", "n", "grade", "seed", "spec",
-                 "out", "resume", "threads", "steady-tol", "max-beats", "start", "chunk-size"}
+                 "out", "resume", "threads", "steady-tol", "max-beats", "start", "chunk-size",
+                 "areas", "by", "samples", "parameters", "RESULTS", "kind"}
 
 
 def _parse_sets(pairs: list[str]) -> dict[str, float]:
@@ -176,27 +178,33 @@ def cohort(
     quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
 ):
     """Simulate a virtual cohort to steady state: one Parquet row per member."""
-    from popsim.cohort import CohortRequest, Progress, set_threads
-    from popsim.engine import SolverSettings
-    from popsim.errors import InputError
-    from popsim.runner import run_to_parquet
-    from cohorts.spec import load_spec
-
     if grade is None and case is None:
         grade = "severe"
     if out is None:
         out = Path(f"{grade}.parquet" if grade is not None else f"case-{case}.parquet")
+    _run_request(dict(n=n, grade=grade, case=case), valve, seed, spec, set_, out, resume,
+                 threads, steady_tol, max_beats, rtol, atol, start, chunk_size, quiet)
+
+
+def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol, max_beats,
+                 rtol, atol, start, chunk_size, quiet):
+    from cohorts.spec import load_spec
+    from popsim.cohort import CohortRequest, Progress, set_threads
+    from popsim.engine import SolverSettings
+    from popsim.errors import InputError
+    from popsim.runner import run_to_parquet
+
     if out.suffix != ".parquet":
         raise InputError("out", "a path ending in .parquet", str(out))
     request = CohortRequest(
-        n=n, grade=grade, case=case, valve=valve, seed=seed, spec=load_spec(spec),
-        sets=_parse_sets(set_), settings=SolverSettings(rtol=rtol, atol=atol),
-        steady_tol=steady_tol, max_beats=max_beats, start=start, chunk_size=chunk_size)
+        valve=valve, seed=seed, spec=load_spec(spec), sets=_parse_sets(set_),
+        settings=SolverSettings(rtol=rtol, atol=atol), steady_tol=steady_tol,
+        max_beats=max_beats, start=start, chunk_size=chunk_size, **kind)
     used = set_threads(threads)
     progress = Progress(request.size, quiet=quiet, tty=sys.stderr.isatty(),
                         write=lambda text: (sys.stderr.write(text), sys.stderr.flush()))
     if not quiet:
-        print(f"popsim cohort: {request.size} members ({', '.join(request.groups)}), valve "
+        print(f"popsim: {request.size} members ({', '.join(request.groups)}), valve "
               f"{request.valve.upper()}, seed {seed}, {used} threads -> {out}", file=sys.stderr)
     try:
         run_to_parquet(request, out, resume=resume, progress=progress,
@@ -207,6 +215,163 @@ def cohort(
         sys.exit(130)
     if not quiet:
         print(f"wrote {out}", file=sys.stderr)
+
+
+def _parse_areas(text: str) -> tuple[float, ...]:
+    from popsim.errors import InputError
+    try:
+        if ":" in text:
+            low, high, count = text.split(":")
+            if int(count) < 1:
+                raise ValueError
+            return tuple(float(a) for a in np.round(np.linspace(float(low), float(high),
+                                                                int(count)), 6))
+        return tuple(float(a) for a in text.split(","))
+    except ValueError:
+        raise InputError("areas", "LOW:HIGH:COUNT or a comma list of areas in cm2", text) \
+            from None
+
+
+@app.command()
+def sweep(
+    areas: str = typer.Option("0.4:2.0:17", help="Aortic opening areas in cm2: LOW:HIGH:COUNT "
+                              "(evenly spaced) or a comma list."),
+    n: int = typer.Option(200, help="Members (the same patients at every area)."),
+    valve: str = typer.Option("M3", help="Valve model M1, M2 or M3."),
+    seed: int = typer.Option(0, help="Seed of numpy.random.default_rng."),
+    spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML)."),
+    set_: list[str] = typer.Option([], "--set", help="NAME=VALUE for every member."),
+    out: Path = typer.Option(Path("sweep.parquet"), help="Output Parquet file."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted sweep."),
+    threads: Optional[int] = typer.Option(None, help="Threads (default: all cores)."),
+    steady_tol: float = typer.Option(1e-3, help="Steady-state tolerance, in (0, 1)."),
+    max_beats: int = typer.Option(30, help="Beats at most."),
+    rtol: float = typer.Option(1e-5, help="Relative tolerance of tsit5."),
+    atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5."),
+    start: str = typer.Option("limit-cycle", help="limit-cycle or paper."),
+    chunk_size: int = typer.Option(250, help="Members per kernel call and row group."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+):
+    """One cohort at a grid of aortic opening areas: one table, the area a column."""
+    _run_request(dict(n=n, grade=None, areas=_parse_areas(areas)), valve, seed, spec, set_,
+                 out, resume, threads, steady_tol, max_beats, rtol, atol, start, chunk_size,
+                 quiet)
+
+
+@app.command()
+def analyze(
+    results: Path = typer.Argument(..., help="A cohort or sweep Parquet file."),
+    by: Optional[str] = typer.Option(None, help="Group by this column (default: grade, or "
+                                     "area_cm2 for a sweep)."),
+    out: Optional[Path] = typer.Option(None, help="Summary Parquet file (default "
+                                       "RESULTS-summary.parquet)."),
+):
+    """Per grade or area: median, IQR and 5-95% of gradients, velocity, stroke volume, cardiac
+    output and LV systolic pressure; the share whose grades by area, gradient and velocity
+    disagree."""
+    from popsim.analysis import describe, format_table, read_results
+    from popsim.io import write_table_atomically
+    import pyarrow as pa
+
+    frame = read_results(results, ["status"])
+    summary = describe(frame, by)
+    print(format_table(summary))
+    out = out or results.with_name(results.stem + "-summary.parquet")
+    write_table_atomically(pa.Table.from_pandas(summary, preserve_index=False), out)
+    print(f"wrote {out}")
+
+
+@app.command()
+def sensitivity(
+    area: Optional[float] = typer.Option(None, help="Aortic opening area in cm2."),
+    grade: Optional[str] = typer.Option(None, help="Or a grade: its band's middle area."),
+    case: Optional[int] = typer.Option(None, help="Or the paper's case 1..5."),
+    samples: int = typer.Option(64, help="Saltelli base samples N, a power of two; the model "
+                                "runs N (D + 2) members for D parameters."),
+    parameters: Optional[str] = typer.Option(None, help="Comma list of the definition's "
+                                             "parameters to study (default: all it varies)."),
+    valve: str = typer.Option("M3", help="Valve model M1, M2 or M3."),
+    seed: int = typer.Option(0, help="Seed of the Sobol sequence's scrambling and bootstrap."),
+    spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML): the parameters "
+                                        "and their ranges."),
+    set_: list[str] = typer.Option([], "--set", help="NAME=VALUE for every member."),
+    out: Path = typer.Option(Path("sobol.parquet"), help="Indices as Parquet."),
+    threads: Optional[int] = typer.Option(None, help="Threads (default: all cores)."),
+):
+    """Sobol first-order and total indices (SALib) of mean gradient and peak velocity."""
+    from cohorts.grades import band_midpoint, check_grade
+    from cohorts.spec import load_spec
+    from popsim.cohort import CohortRequest, set_threads
+    from popsim.errors import InputError
+    from popsim.io import write_table_atomically
+    from popsim.sensitivity import cohort_evaluator, problem_from_spec, sobol_indices
+    import pyarrow as pa
+
+    given = [x is not None for x in (area, grade, case)]
+    if sum(given) != 1:
+        raise InputError("area", "given, or --grade or --case instead (exactly one)")
+    if grade is not None:
+        check_grade(grade)
+        if grade == "all" or band_midpoint(grade) is None:
+            raise InputError("grade", "one stenosed grade (mild, moderate, severe, critical)",
+                             grade)
+        area = band_midpoint(grade)
+    kind = dict(grade=None, areas=(area,)) if area is not None else dict(case=case, grade=None)
+    request = CohortRequest(n=1, valve=valve, seed=seed, spec=load_spec(spec),
+                            sets=_parse_sets(set_), **kind)
+    set_threads(threads)
+    names = parameters.split(",") if parameters else None
+    problem = problem_from_spec(request.spec, names)
+    indices = sobol_indices(problem, cohort_evaluator(request, problem), samples, seed)
+    print(indices.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    write_table_atomically(pa.Table.from_pandas(indices, preserve_index=False), out)
+    print(f"wrote {out}")
+
+
+@app.command()
+def plot(
+    kind: str = typer.Argument(..., help="gradient-area, distributions, waveforms or sobol."),
+    results: Optional[Path] = typer.Argument(None, help="Results file: a cohort or sweep "
+                                             "(gradient-area, distributions) or the output of "
+                                             "popsim sensitivity (sobol)."),
+    out: Optional[Path] = typer.Option(None, help="Image file, .png or .svg (default "
+                                       "KIND.png)."),
+    valve: str = typer.Option("M3", help="waveforms: valve model."),
+    case: int = typer.Option(1, help="waveforms: the paper's case."),
+    member: Optional[str] = typer.Option(None, help="waveforms: FILE.parquet:ROW of a cohort "
+                                         "instead of the paper's case."),
+):
+    """Figures with units: gradient against area with the population band and guideline
+    thresholds, per-grade distributions, PV loop and waveforms, Sobol indices."""
+    from popsim import plots
+    from popsim.analysis import read_results
+    from popsim.errors import InputError
+
+    out = out or Path(f"{kind}.png")
+    if kind in ("gradient-area", "distributions", "sobol") and results is None:
+        raise InputError("RESULTS", f"a results file for {kind}")
+    if kind == "gradient-area":
+        frame = read_results(results, ["status", "area_cm2", "ao_mean_gradient_mmhg",
+                                       "ao_peak_velocity_m_s"])
+        plots.gradient_vs_area(frame, out)
+    elif kind == "distributions":
+        frame = read_results(results, ["status", "grade", "ao_mean_gradient_mmhg",
+                                       "ao_peak_velocity_m_s", "stroke_volume_ml",
+                                       "cardiac_output_l_min"])
+        plots.distributions(frame, out)
+    elif kind == "sobol":
+        plots.sobol_bars(read_results(results, ["output", "parameter", "S1", "ST"]), out)
+    elif kind == "waveforms":
+        if member is not None:
+            from popsim.member import simulate_member_row
+            result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
+        else:
+            from popsim.simulate import simulate as run
+            result, title = run(valve=valve, case=case, waveform=True), f"{valve.upper()}, case {case}"
+        plots.waveforms(result.waveform, out, f"popsim {title}: last beat")
+    else:
+        raise InputError("kind", "one of gradient-area, distributions, waveforms, sobol", kind)
+    print(f"wrote {out}")
 
 
 def _fail(message: str) -> None:

@@ -119,6 +119,7 @@ def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
     q_po = aux[row, L.AUX_Q_PO]
     q_ti = aux[row, L.AUX_Q_TI]
     aux[row, L.AUX_FORWARD_DP_AO] = max(aux[row, L.AUX_DP_AO], 0.0)
+    aux[row, L.AUX_FORWARD_Q_AO] = max(q_ao, 0.0)
 
     q_svn = resistive_flow(y[L.P_SVN], aux[row, L.AUX_P_RA], p[L.R_SVN])
     q_pvn = resistive_flow(y[L.P_PVN], aux[row, L.AUX_P_LA], p[L.R_PVN])

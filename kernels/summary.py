@@ -27,6 +27,7 @@ SUMMARY_NAMES = (
     "mi_peak_gradient_mmhg", "po_peak_gradient_mmhg", "ti_peak_gradient_mmhg",
     "ao_peak_velocity_m_s", "ao_peak_reynolds", "ao_open_area_cm2",
     "ao_forward_time_s", "mi_net_volume_ml", "po_net_volume_ml", "ti_net_volume_ml",
+    "ao_forward_volume_ml", "ao_peak_flow_ml_s",
 )
 (
     S_STROKE_VOLUME, S_CARDIAC_OUTPUT,
@@ -36,8 +37,9 @@ SUMMARY_NAMES = (
     S_AO_PEAK_DP, S_AO_MEAN_DP, S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP,
     S_AO_PEAK_V, S_AO_PEAK_RE, S_AO_OPEN_AREA,
     S_AO_FORWARD_TIME, S_MI_VOLUME, S_PO_VOLUME, S_TI_VOLUME,
-) = range(26)
-N_SUMMARIES = 26
+    S_AO_FORWARD_VOLUME, S_AO_PEAK_FLOW,
+) = range(28)
+N_SUMMARIES = 28
 
 # Accumulator slots beyond the summary slots.
 A_FORWARD_DP = N_SUMMARIES
@@ -50,7 +52,8 @@ N_ACCUMULATORS = N_SUMMARIES + 2
 VELOCITY_OPEN_FRACTION = 0.5
 
 _MAXIMA = (S_LV_SYS_P, S_LV_ED_V, S_RV_SYS_P, S_RV_ED_V, S_SAT_SYS, S_PAT_SYS, S_AO_PEAK_DP,
-           S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP, S_AO_PEAK_V, S_AO_PEAK_RE, S_AO_OPEN_AREA)
+           S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP, S_AO_PEAK_V, S_AO_PEAK_RE, S_AO_OPEN_AREA,
+           S_AO_PEAK_FLOW)
 _MINIMA = (S_LV_DIA_P, S_LV_ES_V, S_RV_DIA_P, S_RV_ES_V, S_SAT_DIA, S_PAT_DIA)
 
 
@@ -150,6 +153,7 @@ def observe_aortic_jet(aux, row, c, acc):
     ar = aux[row, L.AUX_AR_AO]
     acc[S_AO_OPEN_AREA] = max(acc[S_AO_OPEN_AREA], ar * c[L.AREA_BASE_AO] * 1e4)
     q_ao = aux[row, L.AUX_Q_AO]
+    acc[S_AO_PEAK_FLOW] = max(acc[S_AO_PEAK_FLOW], q_ao)
     if q_ao > 0.0 and ar >= VELOCITY_OPEN_FRACTION * acc[A_AREA_RATIO_OPEN]:
         velocity = q_ao * 1e-6 / (c[L.AREA_BASE_AO] * ar)
         acc[S_AO_PEAK_V] = max(acc[S_AO_PEAK_V], velocity)
@@ -182,6 +186,7 @@ def beat_integrate(quadratures, h, dp_start, dp_end, acc):
     acc[S_TI_VOLUME] += quadratures[L.AUX_Q_TI]
     acc[S_AO_FORWARD_TIME] += h * forward_fraction(dp_start, dp_end)
     acc[A_FORWARD_DP] += quadratures[L.AUX_FORWARD_DP_AO]
+    acc[S_AO_FORWARD_VOLUME] += quadratures[L.AUX_FORWARD_Q_AO]
 
 
 @hot_kernel

@@ -54,13 +54,19 @@ class CohortRequest:
     max_beats: int = MAX_BEATS
     start: str = "limit-cycle"
     chunk_size: int = CHUNK_SIZE
+    areas: tuple[float, ...] | None = None  # a sweep: the same members at each opening area
 
     def __post_init__(self):
         if not isinstance(self.n, int) or self.n < 1:
             raise InputError("n", "an integer >= 1", self.n)
-        if (self.grade is None) == (self.case is None):
+        if self.areas is not None:
+            if not self.areas or not all(0 < a <= 5.0 for a in self.areas):
+                raise InputError("areas", "opening areas in (0, 5] cm2", self.areas)
+            if self.grade is not None or self.case is not None:
+                raise InputError("areas", "given without --grade or --case")
+        elif (self.grade is None) == (self.case is None):
             raise InputError("grade", "given, or --case instead, not both")
-        if self.grade is not None:
+        elif self.grade is not None:
             check_grade(self.grade)
         else:
             check_case(self.case)
@@ -89,7 +95,9 @@ class CohortRequest:
 
     @property
     def groups(self) -> list[str]:
-        """Grade names, or the paper case as 'case N'."""
+        """Grade names, the paper case as 'case N', or the sweep's areas as 'area A'."""
+        if self.areas is not None:
+            return [f"area {a:g}" for a in self.areas]
         return check_grade(self.grade) if self.grade is not None else [f"case {self.case}"]
 
     @property
@@ -105,6 +113,7 @@ class CohortRequest:
             "sets": dict(sorted(self.sets.items())), "settings": asdict(self.settings),
             "steady_tol": self.steady_tol, "min_beats": self.min_beats,
             "max_beats": self.max_beats, "start": self.start, "chunk_size": self.chunk_size,
+            "areas": None if self.areas is None else list(self.areas),
         }
 
 
@@ -118,7 +127,7 @@ class Members:
     member_id: np.ndarray
 
 
-def _set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
+def set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
                  columns: slice) -> None:
     """Aortic opening of the members in ``columns``: drawn in the grade's band (A_r for M1,
     theta_max,AO with each member's own annulus for M2/M3), or the paper's case."""
@@ -128,10 +137,20 @@ def _set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None
         params[PARAMETER_INDEX["ar_max_ao"], columns] = ar_max
         params[PARAMETER_INDEX["theta_max_ao"], columns] = theta_max
         return
-    band = GRADES[group]
     d_base = params[PARAMETER_INDEX["d_base_ao"], columns]
     a_base = math.pi * (0.1 * d_base) ** 2 / 4
-    if band is None:
+    if group.startswith("area "):
+        area = float(group.split()[1])
+        if np.any(area > a_base):
+            raise InputError("areas", f"at most every member's A_base (the smallest annulus, "
+                             f"{d_base.min():.1f} mm, opens to {a_base.min():.2f} cm2)", area)
+        ratio = np.full(n, area) / a_base
+        band = ()
+    else:
+        band = GRADES[group]
+    if band == ():
+        pass
+    elif band is None:
         ratio = np.ones(n)
     else:
         area = rng.uniform(band[0], band[1], n)
@@ -196,7 +215,7 @@ def nominal_limit_cycle(request: CohortRequest, group: str) -> np.ndarray:
         vector[PARAMETER_INDEX["ar_max_ao"]] = ar_max
         vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
     else:
-        mid = band_midpoint(group)
+        mid = float(group.split()[1]) if group.startswith("area ") else band_midpoint(group)
         a_base = base_area_cm2(vector[PARAMETER_INDEX["d_base_ao"]])
         ratio = 1.0 if mid is None else min(mid / a_base, 1.0)
         vector[PARAMETER_INDEX["ar_max_ao"]] = ratio
@@ -236,12 +255,14 @@ def build_members(request: CohortRequest) -> Members:
     group = np.empty(total, dtype=object)
     for g, name in enumerate(groups):
         columns = slice(g * request.n, (g + 1) * request.n)
-        male[columns], values = sample(request.spec, request.n, rng, nominal)
+        if request.areas is None or g == 0:  # a sweep: the same patients at every area
+            sex, values = sample(request.spec, request.n, rng, nominal)
+        male[columns] = sex
         for pname, column in values.items():
             params[PARAMETER_INDEX[pname], columns] = column
         for pname, value in request.sets.items():
             params[PARAMETER_INDEX[pname], columns] = value
-        _set_opening(params, name, rng, columns)
+        set_opening(params, name, rng, columns)
         group[columns] = name
     check_members(params)
     if request.start == "paper":

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from kernels import layout
@@ -29,7 +30,7 @@ def read_member(reference: str) -> tuple[dict, dict]:
         raise InputError("member", "FILE.parquet:ROW with ROW an integer", reference) from None
     try:
         parquet = pq.ParquetFile(path)
-    except (OSError, pq.lib.ArrowInvalid) as err:
+    except (OSError, pa.ArrowInvalid) as err:
         raise InputError("member", "a readable popsim cohort file", f"{path}: {err}") from None
     n_rows = parquet.metadata.num_rows
     if not 0 <= index < n_rows:

@@ -15,15 +15,17 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from kernels import layout
 from popsim.cohort import CohortRequest, Members, describe
+from popsim.echo import ECHO_COLUMNS, echo_measures
 from popsim.engine import status_detail, status_name
 from popsim.errors import InputError
 from popsim.io import provenance, write_table_atomically
-from popsim.parameters import PARAMETER_NAMES, PARAMETERS
+from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, PARAMETERS
 from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES, SUMMARY_UNITS
 
 MANIFEST = "manifest.json"
@@ -33,13 +35,14 @@ START_PREFIX = "start_"
 def column_units() -> dict[str, str]:
     units = {"member_id": "", "grade": "", "valve_model": "", "sex": "", "status": "",
              "status_detail": "", "n_beats": "beats", "converged": "",
-             "beat_to_beat_change": "1"}
+             "beat_to_beat_change": "1", "area_cm2": "cm2"}
     units.update({name: PARAMETERS[name].unit for name in PARAMETER_NAMES})
     state_units = {"v": "mL", "p": "mmHg", "q": "mL/s", "theta": "rad", "omega": "rad/s"}
     for name in layout.STATE_NAMES:
         units[START_PREFIX + name] = state_units[name.split("_")[0]]
     units.update(SUMMARY_UNITS)
     units.update({name: "1" for name in COUNTER_NAMES})
+    units.update({name: unit for name, (unit, _) in ECHO_COLUMNS.items()})
     return units
 
 
@@ -57,6 +60,8 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
         "n_beats": out["beats"],
         "converged": codes == layout.STATUS_OK,
         "beat_to_beat_change": out["change"],
+        "area_cm2": members.params[PARAMETER_INDEX["ar_max_ao"], lo:hi] * np.pi * (
+            0.1 * members.params[PARAMETER_INDEX["d_base_ao"], lo:hi]) ** 2 / 4,
     }
     for i, name in enumerate(PARAMETER_NAMES):
         columns[name] = members.params[i, lo:hi]
@@ -66,6 +71,10 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
         columns[name] = out["summaries"][:, j]
     for j, name in enumerate(COUNTER_NAMES):
         columns[name] = out["counters"][:, j]
+    frame = pd.DataFrame(columns)
+    echo = echo_measures(frame)
+    for name in ECHO_COLUMNS:
+        columns[name] = echo[name].to_numpy()
     return pa.table({k: pa.array(v) for k, v in columns.items()})
 
 

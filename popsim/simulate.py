@@ -76,7 +76,7 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
 
 
 def waveform_columns() -> list[str]:
-    aux = ["q_ao", "q_mi", "q_po", "q_ti", "forward_dp_ao",
+    aux = ["q_ao", "q_mi", "q_po", "q_ti", "forward_dp_ao", "forward_q_ao",
            "dp_ao", "dp_mi", "dp_po", "dp_ti", "ar_ao", "ar_mi", "ar_po", "ar_ti",
            "re_ao", "re_mi", "re_po", "re_ti", "kt_ao", "kt_mi", "kt_po", "kt_ti",
            "p_la", "p_lv", "p_ra", "p_rv"]

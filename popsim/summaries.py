@@ -33,6 +33,8 @@ _DEFINITIONS = {
     "mi_net_volume_ml": ("mL", "net mitral flow integrated over the beat"),
     "po_net_volume_ml": ("mL", "net pulmonary-valve flow integrated over the beat"),
     "ti_net_volume_ml": ("mL", "net tricuspid flow integrated over the beat"),
+    "ao_forward_volume_ml": ("mL", "forward aortic flow max(Q_AO, 0) integrated over the beat"),
+    "ao_peak_flow_ml_s": ("mL/s", "maximum aortic flow over the beat (at the step ends)"),
 }
 assert tuple(_DEFINITIONS) == SUMMARY_NAMES and len(SUMMARY_NAMES) == N_SUMMARIES
 

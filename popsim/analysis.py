@@ -1,0 +1,94 @@
+"""Population statistics of cohort and sweep results, per grade or per opening area."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from cohorts.grades import GRADES
+from popsim.errors import InputError
+
+QUANTITIES = ("ao_mean_gradient_mmhg", "ao_peak_gradient_mmhg", "ao_peak_velocity_m_s",
+              "stroke_volume_ml", "cardiac_output_l_min", "lv_systolic_pressure_mmhg")
+STATISTICS = ("n", "median", "q25", "q75", "p05", "p95")
+
+
+def read_results(path: str | Path, columns: list[str] | None = None) -> pd.DataFrame:
+    """A popsim results table; a clear error for a missing, unreadable or empty file."""
+    path = Path(path)
+    try:
+        frame = pq.read_table(path).to_pandas()
+    except (OSError, pa.ArrowInvalid) as err:
+        raise InputError("RESULTS", "a readable Parquet file of popsim results",
+                         f"{path}: {err}") from None
+    if frame.empty:
+        raise InputError("RESULTS", "a table with at least one row", str(path))
+    for column in columns or ():
+        if column not in frame.columns:
+            raise InputError("RESULTS", f"a popsim results table (column {column} is missing)",
+                             str(path))
+    return frame
+
+
+def grouping(frame: pd.DataFrame) -> str:
+    """Group by the opening area in a sweep (one grade label 'area A' per area), else grade."""
+    if "grade" in frame and frame["grade"].astype(str).str.startswith("area ").all():
+        return "area_cm2"
+    return "grade"
+
+
+def describe(frame: pd.DataFrame, by: str | None = None,
+             quantities: tuple[str, ...] = QUANTITIES) -> pd.DataFrame:
+    """Per group: n, median, IQR (q25, q75) and 5-95% range (p05, p95) of each quantity over the
+    members with status ok, and the share whose grades by area, mean gradient and peak velocity
+    disagree (quantity 'grades_disagree', its share in 'median'). Long format, one row per
+    group and quantity."""
+    missing = [q for q in (*quantities, "status") if q not in frame.columns]
+    if missing:
+        raise InputError("RESULTS", f"a popsim results table (column {missing[0]} is missing)")
+    by = by or grouping(frame)
+    if by not in frame.columns:
+        raise InputError("by", "a column of the table", by)
+    ok = frame[frame["status"] == "ok"]
+    if ok.empty:
+        raise InputError("RESULTS", "a table with members of status ok")
+    rows = []
+    keys = ok[by].round(6) if by == "area_cm2" else ok[by]
+    groups = dict(list(ok.groupby(keys, sort=True)))
+    if by == "grade":  # clinical order, then anything else (paper cases, sweep areas)
+        order = [g for g in GRADES if g in groups] + [g for g in groups if g not in GRADES]
+        groups = {g: groups[g] for g in order}
+    for group, members in groups.items():
+        for quantity in quantities:
+            values = members[quantity].to_numpy(float)
+            values = values[np.isfinite(values)]
+            if values.size == 0:
+                continue
+            q = np.percentile(values, [50, 25, 75, 5, 95])
+            rows.append({"group_by": by, "group": str(group), "quantity": quantity,
+                         "n": values.size, "median": q[0], "q25": q[1], "q75": q[2],
+                         "p05": q[3], "p95": q[4]})
+        if "grades_disagree" in members:
+            share = float(members["grades_disagree"].mean())
+            rows.append({"group_by": by, "group": str(group), "quantity": "grades_disagree",
+                         "n": len(members), "median": share, "q25": np.nan, "q75": np.nan,
+                         "p05": np.nan, "p95": np.nan})
+    return pd.DataFrame(rows)
+
+
+def format_table(summary: pd.DataFrame) -> str:
+    """The summary as a readable text table."""
+    lines = [f"{'group':>10} {'quantity':<28} {'n':>6} {'median':>9} {'IQR':>19} "
+             f"{'5-95%':>19}"]
+    for _, r in summary.iterrows():
+        if r["quantity"] == "grades_disagree":
+            lines.append(f"{r['group']:>10} {'grades disagree (share)':<28} {r['n']:>6} "
+                         f"{r['median']:>9.1%}")
+            continue
+        lines.append(f"{r['group']:>10} {r['quantity']:<28} {r['n']:>6} {r['median']:>9.3g} "
+                     f"{r['q25']:>9.3g}-{r['q75']:<9.3g} {r['p05']:>9.3g}-{r['p95']:<9.3g}")
+    return "\n".join(lines)

@@ -1,0 +1,110 @@
+"""Sobol sensitivity indices (SALib) of cohort outputs to the sampled parameters.
+
+SALib does the Saltelli sampling and the Sobol estimators (first-order and total indices with
+bootstrap confidence intervals): a well-kept implementation of a method that is easy to get
+subtly wrong. popsim supplies the evaluation: every Saltelli point is one member of a cohort run
+through the same kernel as any other.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+from SALib.analyze import sobol as sobol_analyze
+from SALib.sample import sobol as sobol_sample
+
+from cohorts.spec import CohortSpec
+from popsim.cohort import (
+    CohortRequest, Members, check_members, nominal_limit_cycle, rescaled_starts, run_chunk,
+    set_opening,
+)
+from popsim.errors import InputError
+from popsim.parameters import PARAMETER_INDEX, default_vector
+from popsim.summaries import SUMMARY_NAMES
+
+OUTPUTS = ("ao_mean_gradient_mmhg", "ao_peak_velocity_m_s")
+
+
+def problem_from_spec(spec: CohortSpec, names: list[str] | None = None) -> dict:
+    """SALib problem: each varied parameter (not a relative_to ratio) over its support, the
+    truncation range, or mean +- 2 sd (pooled over sex) where the definition has none."""
+    chosen, bounds = [], []
+    for dist in spec.parameters:
+        if dist.relative_to is not None or (names and dist.name not in names):
+            continue
+        if dist.distribution == "uniform":
+            low, high = min(dist.low), max(dist.high)
+        else:
+            low = max(min(dist.low), min(dist.mean) - 2 * max(dist.sd))
+            high = min(max(dist.high), max(dist.mean) + 2 * max(dist.sd))
+            if dist.distribution == "lognormal":
+                low = max(low, 1e-3 * min(dist.mean))
+        if high <= low:
+            continue
+        chosen.append(dist.name)
+        bounds.append([low, high])
+    if names:
+        unknown = sorted(set(names) - set(chosen))
+        if unknown:
+            raise InputError("parameters", "parameters the definition varies", unknown[0])
+    if not chosen:
+        raise InputError("parameters", "at least one varied parameter")
+    return {"num_vars": len(chosen), "names": chosen, "bounds": bounds}
+
+
+def sobol_indices(problem: dict, evaluate: Callable[[np.ndarray], dict[str, np.ndarray]],
+                  base_samples: int, seed: int = 0) -> pd.DataFrame:
+    """First-order and total Sobol indices with 95% confidence intervals of every output that
+    ``evaluate`` returns for the Saltelli points X [point, variable]. One row per output and
+    parameter: S1, S1_conf, ST, ST_conf."""
+    if base_samples < 2 or base_samples & (base_samples - 1):
+        raise InputError("samples", "a power of two >= 2 (Sobol sequences)", base_samples)
+    points = sobol_sample.sample(problem, base_samples, calc_second_order=False, seed=seed)
+    outputs = evaluate(points)
+    rows = []
+    for output, values in outputs.items():
+        values = np.asarray(values, dtype=float)
+        if not np.all(np.isfinite(values)):
+            raise RuntimeError(f"{output}: {np.sum(~np.isfinite(values))} Saltelli points gave "
+                               "no value (failed members); cannot estimate indices")
+        result = sobol_analyze.analyze(problem, values, calc_second_order=False, seed=seed)
+        for i, name in enumerate(problem["names"]):
+            rows.append({"output": output, "parameter": name, "S1": result["S1"][i],
+                         "S1_conf": result["S1_conf"][i], "ST": result["ST"][i],
+                         "ST_conf": result["ST_conf"][i]})
+    return pd.DataFrame(rows)
+
+
+def cohort_evaluator(request: CohortRequest, problem: dict,
+                     outputs: tuple[str, ...] = OUTPUTS):
+    """Evaluate Saltelli points with popsim's kernel: each point is one member whose varied
+    parameters are the point's (ratios such as the sinus following the annulus kept at their
+    mean), the others nominal, at the request's single opening area or paper case."""
+    if len(request.groups) != 1:
+        raise InputError("area", "one opening area or one case for a sensitivity analysis")
+    group = request.groups[0]
+    ratios = {d.name: (d.relative_to, float(np.mean(d.mean)) if d.distribution != "uniform"
+                       else 0.5 * (min(d.low) + max(d.high)))
+              for d in request.spec.parameters if d.relative_to is not None}
+
+    def evaluate(points: np.ndarray) -> dict[str, np.ndarray]:
+        n = points.shape[0]
+        nominal = default_vector()
+        params = np.tile(nominal[:, None], (1, n))
+        for name, value in request.sets.items():
+            params[PARAMETER_INDEX[name]] = value
+        for j, name in enumerate(problem["names"]):
+            params[PARAMETER_INDEX[name]] = points[:, j]
+        for name, (base, ratio) in ratios.items():
+            params[PARAMETER_INDEX[name]] = ratio * params[PARAMETER_INDEX[base]]
+        set_opening(params, group, None, slice(None))
+        check_members(params)
+        starts = rescaled_starts(nominal_limit_cycle(request, group), params)
+        members = Members(params, starts, np.full(n, group), np.zeros(n, bool),
+                          np.arange(n, dtype=np.int64))
+        results = run_chunk(request, members, 0, n)
+        return {name: results["summaries"][:, SUMMARY_NAMES.index(name)] for name in outputs}
+
+    return evaluate
