@@ -12,7 +12,6 @@ see the overshoot at all. This makes the many short excursions of a leaflet that
 stop while dP hovers around zero (the pulmonary valve during ejection) cost nothing extra.
 """
 
-from numba import njit
 
 from kernels.jit import hot_kernel
 

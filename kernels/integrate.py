@@ -278,7 +278,6 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     counters_out; with record, wave holds the last beat's accepted points.
     Returns (status, beats run, last beat-to-beat change)."""
     n_stages = tab_c.shape[0]
-    end = n_stages - 1
     adaptive = error_order > 0
     n_active = L.N_CIRCULATION_STATES if valve_model == L.M1 else L.N_STATES
     period = p[L.HEART_PERIOD]

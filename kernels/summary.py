@@ -9,7 +9,6 @@ means"; popsim/summaries.py documents each column.
 
 import math
 
-from numba import njit
 
 from kernels.jit import hot_kernel
 

@@ -4,11 +4,9 @@ periodic steady state, and write one Parquet row per member (resumable, atomic).
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import numba

@@ -85,7 +85,9 @@ def test_same_seed_same_rows_whatever_threads_and_chunks(tmp_path):
 
 
 def test_killed_run_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
-    args = ["cohort", "--n", "60", "--grade", "mild", "--valve", "M1", "--chunk-size", "6",
+    # 20 chunks of M3 members: seconds of work after the first two are saved, so the kill
+    # lands mid-run even on a slow machine
+    args = ["cohort", "--n", "100", "--grade", "mild", "--valve", "M3", "--chunk-size", "5",
             "--seed", "5", "--quiet"]
     whole = popsim(*args, "--out", str(tmp_path / "whole.parquet"))
     assert whole.returncode == 0, whole.stderr
@@ -100,7 +102,7 @@ def test_killed_run_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     saved = len(list(parts.glob("chunk-*.parquet")))
-    assert 2 <= saved < 10 and not out.exists()
+    assert 2 <= saved < 20 and not out.exists()
     refused = popsim(*args, "--out", str(out))  # without --resume: refused, nothing lost
     assert refused.returncode == 2 and "--resume" in refused.stderr
     resumed = popsim(*args, "--out", str(out), "--resume")
