@@ -374,6 +374,29 @@ def plot(
     print(f"wrote {out}")
 
 
+@app.command()
+def bench(
+    quick: bool = typer.Option(False, "--quick", help="Two members and a short tolerance "
+                               "ladder (about a minute)."),
+    as_json: Optional[Path] = typer.Option(None, "--json", help="Also write the results as "
+                                           "JSON to this file."),
+):
+    """popsim against scipy's solve_ivp (RK45, LSODA) on the same model and members, in one
+    process: error against a tight reference, time per member, evaluations, steps, and the
+    ratio at matched accuracy. numbalsoda is not compared: it does not build here."""
+    import json as json_module
+    from popsim.benchmark import matched_text, run_benchmark
+
+    print("popsim bench" + (" --quick" if quick else "") + ": 10 beats per member, compile "
+          "time excluded (every method runs once first)")
+    report = run_benchmark(quick=quick)
+    print(matched_text(report["matched"]))
+    if as_json is not None:
+        as_json.parent.mkdir(parents=True, exist_ok=True)
+        as_json.write_text(json_module.dumps(report, indent=1))
+        print(f"wrote {as_json}")
+
+
 def _fail(message: str) -> None:
     print(f"popsim: error: {message}", file=sys.stderr)
     sys.exit(2)

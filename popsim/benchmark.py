@@ -1,0 +1,238 @@
+"""popsim against the solvers a Python user would otherwise pick, same model, same machine.
+
+For each member (M1 and M3, healthy and severe: the paper's cases 1 and 3) and each method at a
+ladder of tolerances: the error of the state at the end of 10 beats against a tight reference
+(popsim at rtol 1e-10), the time per member, right-hand-side evaluations and steps. Methods:
+popsim's Tsit5 kernel on one thread and over 2 threads (a cohort of copies), and
+scipy.integrate.solve_ivp RK45 and LSODA driving the same right-hand side compiled with Numba
+(kernels/external.py), the leaflet stops as terminal events with restarts, restarting at the
+beat ends and activation kinks too. Compile time is kept out (every method runs once first).
+
+Error: RMS over the 14 circulation states of (y - y_ref) / max(|y_ref|, 1), at t = 10 beats.
+Matched accuracy: for a competitor, the cheapest of its runs whose error is at most popsim's at
+the default tolerance; the ratio is that run's time over popsim's.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numba
+import numpy as np
+
+from kernels import layout as L
+from kernels.constants import member_constants_py
+from kernels.events import RELEASE_HYSTERESIS, initial_holds
+from kernels.external import pressure_differences, rhs_vector
+from kernels.integrate import beat_breakpoints, initial_state
+from kernels.stepper import evaluate_rhs
+from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
+from popsim.model import patient_vector
+
+BEATS = 10
+MEMBERS = (("M1", 1), ("M1", 3), ("M3", 1), ("M3", 3))
+POPSIM_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6)
+SCIPY_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+QUICK_MEMBERS = (("M1", 3), ("M3", 3))
+QUICK_POPSIM_RTOLS = (1e-4, 1e-5)
+QUICK_SCIPY_RTOLS = (1e-4, 1e-5)
+REFERENCE_RTOL = 1e-10
+COPIES = 16  # members of the 2-thread cohort
+STOP_OFFSET = 1e-12  # rad
+
+
+def state_error(y, reference) -> float:
+    scaled = (y[:L.N_CIRCULATION_STATES] - reference[:L.N_CIRCULATION_STATES]) / np.maximum(
+        np.abs(reference[:L.N_CIRCULATION_STATES]), 1.0)
+    return float(np.sqrt(np.mean(scaled**2)))
+
+
+def popsim_final_state(vector, code, rtol) -> np.ndarray:
+    settings = SolverSettings(rtol=rtol, atol=rtol / 100)
+    return run_member_with_waveform(vector, code, settings, BEATS)["wave"][-1, 1:1 + L.N_STATES]
+
+
+def time_popsim(vector, code, rtol, threads, repeats=3) -> dict:
+    settings = SolverSettings(rtol=rtol, atol=rtol / 100)
+    copies = 1 if threads == 1 else COPIES
+    params = np.tile(vector[:, None], (1, copies))
+    numba.set_num_threads(threads)
+    run_cohort(params, code, settings, BEATS, BEATS, 0.0)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = run_cohort(params, code, settings, BEATS, BEATS, 0.0)
+        times.append((time.perf_counter() - start) / copies)
+    return {"seconds": float(np.median(times)), "rhs_evaluations": int(out["counters"][0, 2]),
+            "steps": int(out["counters"][0, 0])}
+
+
+def scipy_member(vector, code, method, rtol):
+    """Ten beats with solve_ivp; returns (final state, evaluations, steps)."""
+    from scipy.integrate import solve_ivp
+
+    p = np.ascontiguousarray(vector)
+    c = member_constants_py(p, code)
+    y = np.empty(L.N_STATES)
+    initial_state(p, c, y)
+    held = np.zeros(L.N_VALVES, dtype=np.int64)
+    cache = np.full((L.N_VALVES, L.N_CACHE), np.nan)
+    cache[:, L.CACHE_X] = 0.0
+    k = np.zeros((1, L.N_STATES))
+    aux = np.zeros((1, L.N_AUX))
+    if code != L.M1:
+        evaluate_rhs(0.0, y, k, aux, 0, p, c, held, code, cache)
+        initial_holds(y, aux, c, held)
+    breakpoints = beat_breakpoints(p, c)
+    evaluations = steps = 0
+
+    def f(t, state):
+        return rhs_vector(t, state, p, c, held, code, cache)
+
+    def events_for():
+        events, meaning = [], []
+        if code == L.M1:
+            return events, meaning
+        for v in range(L.N_VALVES):
+            i = L.THETA_AO + 2 * v
+            if held[v] == L.FREE:
+                for stop_index, direction, kind in ((L.STOP_OPEN_AO, 1, "open"),
+                                                    (L.STOP_CLOSED_AO, -1, "closed")):
+                    # detected a hair past the stop, so that a leaflet that starts on it (just
+                    # released) does not fire at once, again and again
+                    def g(t, s, i=i, stop=c[stop_index + v] + direction * STOP_OFFSET):
+                        return s[i] - stop
+                    g.terminal, g.direction = True, direction
+                    events.append(g)
+                    meaning.append((v, kind))
+            else:
+                sign = 1.0 if held[v] == L.HELD_OPEN else -1.0
+
+                def g(t, s, v=v, sign=sign):
+                    return sign * pressure_differences(t, s, p, c)[v] + RELEASE_HYSTERESIS
+                g.terminal, g.direction = True, -1
+                events.append(g)
+                meaning.append((v, "release"))
+        return events, meaning
+
+    for _ in range(BEATS):
+        t0 = 0.0
+        for t_break in breakpoints:
+            while t0 < t_break:
+                events, meaning = events_for()
+                sol = solve_ivp(f, (t0, t_break), y, method=method, rtol=rtol,
+                                atol=rtol / 100, events=events or None)
+                evaluations += sol.nfev
+                steps += len(sol.t) - 1
+                y = sol.y[:, -1].copy()
+                t0 = float(sol.t[-1])
+                if sol.status != 1:
+                    t0 = t_break
+                    continue
+                fired = [j for j, times in enumerate(sol.t_events) if len(times)]
+                v, kind = meaning[fired[0]]
+                i = L.THETA_AO + 2 * v
+                if kind == "release":
+                    held[v] = L.FREE
+                else:
+                    y[i] = c[(L.STOP_OPEN_AO if kind == "open" else L.STOP_CLOSED_AO) + v]
+                    y[i + 1] = 0.0
+                    dp = pressure_differences(t0, y, p, c)[v]
+                    pushes = dp >= -RELEASE_HYSTERESIS if kind == "open" \
+                        else dp <= RELEASE_HYSTERESIS
+                    held[v] = (L.HELD_OPEN if kind == "open" else L.HELD_CLOSED) \
+                        if pushes else L.FREE
+    return y, evaluations, steps
+
+
+def time_scipy(vector, code, method, rtol, repeats=1):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        y, evaluations, steps = scipy_member(vector, code, method, rtol)
+        times.append(time.perf_counter() - start)
+    return {"seconds": float(np.median(times)), "rhs_evaluations": evaluations,
+            "steps": steps}, y
+
+
+def run_benchmark(quick: bool = False, log=print) -> dict:
+    members = QUICK_MEMBERS if quick else MEMBERS
+    popsim_rtols = QUICK_POPSIM_RTOLS if quick else POPSIM_RTOLS
+    scipy_rtols = QUICK_SCIPY_RTOLS if quick else SCIPY_RTOLS
+    threads = min(2, numba.config.NUMBA_NUM_THREADS)
+    rows = []
+    for valve, case in members:
+        code = L.M1 if valve == "M1" else L.M3
+        vector = patient_vector(case)
+        reference = popsim_final_state(vector, code, REFERENCE_RTOL)
+        scipy_member(vector, code, "RK45", 1e-3)  # compile the external right-hand side
+        for rtol in popsim_rtols:
+            error = state_error(popsim_final_state(vector, code, rtol), reference)
+            for n_threads, label in ((1, "popsim tsit5, 1 thread"),
+                                     (threads, f"popsim tsit5, {threads} threads")):
+                timing = time_popsim(vector, code, rtol, n_threads)
+                rows.append({"valve": valve, "case": case, "method": label, "rtol": rtol,
+                             "error": error, **timing})
+                log(_row_text(rows[-1]))
+        for method in ("RK45", "LSODA"):
+            for rtol in scipy_rtols:
+                timing, y = time_scipy(vector, code, method, rtol)
+                rows.append({"valve": valve, "case": case, "method": f"scipy {method}",
+                             "rtol": rtol, "error": state_error(y, reference), **timing})
+                log(_row_text(rows[-1]))
+    numba.set_num_threads(threads)
+    return {"rows": rows, "matched": matched_accuracy(rows), "machine": machine()}
+
+
+def matched_accuracy(rows) -> list[dict]:
+    """Per member and competitor: its cheapest run at least as accurate as popsim (1 thread)
+    at rtol 1e-4, and the time ratio to popsim."""
+    out = []
+    for valve, case in {(r["valve"], r["case"]) for r in rows}:
+        mine = [r for r in rows if (r["valve"], r["case"]) == (valve, case)]
+        base = [r for r in mine if r["method"] == "popsim tsit5, 1 thread" and r["rtol"] == 1e-4]
+        if not base:
+            continue
+        base = base[0]
+        for method in sorted({r["method"] for r in mine} - {base["method"]}):
+            good = [r for r in mine if r["method"] == method and r["error"] <= base["error"]]
+            best = min(good, key=lambda r: r["seconds"]) if good else None
+            out.append({"valve": valve, "case": case, "method": method,
+                        "popsim_error": base["error"], "popsim_ms": base["seconds"] * 1e3,
+                        "method_rtol": best["rtol"] if best else None,
+                        "method_error": best["error"] if best else None,
+                        "method_ms": best["seconds"] * 1e3 if best else None,
+                        "ratio": best["seconds"] / base["seconds"] if best else None})
+    return sorted(out, key=lambda r: (r["valve"], r["case"], r["method"]))
+
+
+def machine() -> dict:
+    import scipy
+    return {"cpu": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "python": platform.python_version(), "numba": numba.__version__,
+            "numpy": np.__version__, "scipy": scipy.__version__}
+
+
+def _row_text(r) -> str:
+    return (f"{r['valve']} case {r['case']}  {r['method']:<26} rtol {r['rtol']:.0e}  "
+            f"error {r['error']:.2e}  {r['seconds'] * 1e3:9.2f} ms  "
+            f"{r['rhs_evaluations']:>9} rhs  {r['steps']:>7} steps")
+
+
+def matched_text(matched) -> str:
+    lines = ["matched accuracy (competitor's cheapest run at least as accurate as popsim, "
+             "1 thread, rtol 1e-4):"]
+    for m in matched:
+        if m["ratio"] is None:
+            lines.append(f"  {m['valve']} case {m['case']}  {m['method']:<26} never as "
+                         f"accurate as popsim's {m['popsim_error']:.1e} in its ladder")
+            continue
+        lines.append(f"  {m['valve']} case {m['case']}  {m['method']:<26} at rtol "
+                     f"{m['method_rtol']:.0e}: {m['method_ms']:.1f} ms against popsim "
+                     f"{m['popsim_ms']:.2f} ms  ratio {m['ratio']:.1f}")
+    return "\n".join(lines)
+
+
+__all__ = ["run_benchmark", "matched_text"]
