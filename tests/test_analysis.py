@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import ROOT, run_popsim
 from SALib.test_functions import Ishigami
 
 from popsim.analysis import describe
@@ -17,13 +18,9 @@ from popsim.echo import GORLIN_CONSTANT, grade_of
 from popsim.runner import run_to_parquet
 from popsim.sensitivity import sobol_indices
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
-def popsim(*args, cwd=None):
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *args],
-                          capture_output=True, text=True, timeout=900, cwd=cwd,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+popsim = run_popsim
 
 
 @pytest.fixture(scope="module")

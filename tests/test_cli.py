@@ -1,19 +1,16 @@
 """The command line as a user runs it: output, files, errors."""
 
 import json
-import subprocess
-import sys
 
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from helpers import run_popsim
 
 from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
 
 
-def popsim(*args):
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *args],
-                          capture_output=True, text=True, timeout=600)
+popsim = run_popsim
 
 
 def test_simulate_json_has_every_summary_and_matches_the_api():

@@ -7,13 +7,13 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from helpers import ROOT, run_popsim
 
 from cohorts.sampler import sample
 from cohorts.spec import load_spec, parse_spec
@@ -27,13 +27,9 @@ from popsim.results import chunk_table
 from popsim.runner import run_to_parquet
 from popsim.summaries import SUMMARY_NAMES
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
-def popsim(*args, cwd=None):
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *args],
-                          capture_output=True, text=True, timeout=900, cwd=cwd,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+popsim = run_popsim
 
 
 @pytest.fixture(scope="module")
