@@ -21,7 +21,7 @@ from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
 from popsim.errors import InputError
 from popsim.model import CASES, VALVE_MODELS, angle_of_area_ratio, base_area_cm2, check_case
 from popsim.parameters import (
-    PARAMETER_INDEX, PARAMETER_NAMES, PARAMETER_TABLE, PARAMETERS, default_vector,
+    PARAMETER_INDEX, PARAMETER_TABLE, PARAMETERS, default_vector,
 )
 
 COHORT_RTOL = 1e-5   # beat summaries' own noise: <0.01%; at the paper's 1e-4 up to 0.5%
@@ -345,7 +345,3 @@ def describe(request: CohortRequest) -> dict:
         "grade_source": GRADE_SOURCE,
         "nominal_beats": NOMINAL_BEATS,
     }
-
-
-__all__ = ["CohortRequest", "Members", "Progress", "build_members", "run_chunk", "describe",
-           "set_threads", "circulating_volume", "start_volume", "PARAMETER_NAMES"]
