@@ -21,8 +21,8 @@ from kernels.events import (
     locate_event, pending_event,
 )
 from kernels.stepper import (
-    MAX_SHRINK, SAFETY, all_finite, error_norm, evaluate_rhs, interpolate_components, rk_step,
-    step_factor, step_quadratures,
+    MAX_SHRINK, all_finite, controller_factor, error_norm, evaluate_rhs, interpolate_components,
+    rk_step, step_factor, step_quadratures,
 )
 from kernels.summary import (
     N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_integrate, beat_reset, observe_aortic_jet,
@@ -159,7 +159,7 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
             h_try = remaining
             lands = True
         rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, c, held, valve_model,
-                cache)
+                cache, n_active)
         tally[C_RHS_EVALUATIONS] += end
         if adaptive:
             e_lv = (aux_stages[end, L.AUX_P_LV] - p[L.LV_P0]) / (y_new[L.V_LV] - p[L.LV_V0])
@@ -172,7 +172,7 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
                 rejected_last = True
                 if math.isfinite(err):
                     h = h_try * max(MAX_SHRINK,
-                                    SAFETY * math.exp(-math.log(err) / (error_order + 1.0)))
+                                    controller_factor(err, error_order))
                 else:
                     h = h_try * MAX_SHRINK
                 if h < min_step:
@@ -217,7 +217,7 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
                         quad[i] = 0.0
                 else:
                     rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
-                            valve_model, cache)
+                            valve_model, cache, n_active)
                     tally[C_RHS_EVALUATIONS] += end
                     step_quadratures(tab_b, aux_stages, h_used, quad)
                 confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
@@ -319,6 +319,8 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     else:
         for j in range(L.N_STATES):
             y[j] = y_start[j]
+    for j in range(L.N_STATES):
+        y_new[j] = y[j]  # rk_step leaves the states past n_active as they are
     evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
     if valve_model != L.M1:
         initial_holds(y, aux_stages, c, held)

@@ -20,13 +20,16 @@ MAX_SHRINK = 0.2
 
 
 @hot_kernel
-def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model, cache):
+def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model, cache,
+            n_active):
     """Stages 1..s-1 of one step of size h from (t, y); y_new receives the propagated solution.
 
     The last stage of every tableau is the end stage (its a-row is b), so its input is y_new and
-    k[s-1], aux_stages[s-1] are f and the algebraic outputs at (t + h, y_new)."""
+    k[s-1], aux_stages[s-1] are f and the algebraic outputs at (t + h, y_new). Only the first
+    n_active states move (valve model 1 has no leaflets): y_new keeps the others, which the
+    caller set equal to y once."""
     n_stages = tab_c.shape[0]
-    n = y.shape[0]
+    n = n_active
     for i in range(1, n_stages):
         for j in range(n):
             y_new[j] = y[j]
@@ -66,13 +69,23 @@ def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv,
 
 
 @hot_kernel
+def controller_factor(err_norm, error_order):
+    """0.9 err^(-1/(q+1)), q the order of the embedded error estimate, unclipped.
+
+    An exp and a log. The exponent 1/q instead, two square roots for Tsit5, was measured
+    (benchmarks/bench_levers.py): no time saved beyond this machine's noise, and at rtol 1e-4
+    2.5 times the rejected steps of M3 and 13% more evaluations; not kept."""
+    return SAFETY * math.exp(-math.log(err_norm) / (error_order + 1.0))
+
+
+@hot_kernel
 def step_factor(err_norm, error_order, rejected_before):
-    """Factor for the next step size, 0.9 err^(-1/(q+1)) clipped to [0.2, 10] (no growth right
-    after a rejection)."""
+    """Factor for the next step size after an accepted step, controller_factor clipped to
+    [0.2, 10] (no growth right after a rejection)."""
     if err_norm <= 0.0:
         factor = MAX_GROWTH
     else:
-        factor = SAFETY * math.exp(-math.log(err_norm) / (error_order + 1.0))
+        factor = controller_factor(err_norm, error_order)
     upper = 1.0 if rejected_before else MAX_GROWTH
     return min(upper, max(MAX_SHRINK, factor))
 

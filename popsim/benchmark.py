@@ -147,11 +147,50 @@ def scipy_member(vector, code, method, rtol):
     return y, evaluations, steps
 
 
+def numbalsoda_available() -> bool:
+    try:
+        import numbalsoda  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def numbalsoda_member(vector, code, method, rtol):
+    """Ten beats of valve model 1 with numbalsoda's lsoda or dop853, restarted at the beat ends
+    and activation kinks like solve_ivp; returns (final state, evaluations, None: numbalsoda
+    does not report its steps)."""
+    import numbalsoda
+    from kernels.external_cfunc import CALLS, orifice_model_rhs, pack_data
+
+    if code != L.M1:
+        raise ValueError("numbalsoda has no event location: valve model 1 only")
+    solve = numbalsoda.lsoda if method == "LSODA" else numbalsoda.dop853
+    p = np.ascontiguousarray(vector)
+    c = member_constants_py(p, code)
+    y = np.empty(L.N_STATES)
+    initial_state(p, c, y)
+    data = pack_data(p, c)
+    breakpoints = beat_breakpoints(p, c)
+    for _ in range(BEATS):
+        t0 = 0.0
+        for t_break in breakpoints:
+            solution, ok = solve(orifice_model_rhs.address, y, np.array([t0, t_break]),
+                                 data=data, rtol=rtol, atol=rtol / 100, mxstep=10**7)
+            if not ok:
+                raise RuntimeError(f"numbalsoda {method} failed at rtol {rtol}")
+            y = solution[-1].copy()
+            t0 = t_break
+    return y, int(data[CALLS]), None
+
+
 def time_scipy(vector, code, method, rtol, repeats=1):
+    member = scipy_member
+    if method.startswith("numbalsoda "):
+        member, method = numbalsoda_member, method.split()[1]
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
-        y, evaluations, steps = scipy_member(vector, code, method, rtol)
+        y, evaluations, steps = member(vector, code, method, rtol)
         times.append(time.perf_counter() - start)
     return {"seconds": float(np.median(times)), "rhs_evaluations": evaluations,
             "steps": steps}, y
@@ -176,10 +215,15 @@ def run_benchmark(quick: bool = False, log=print) -> dict:
                 rows.append({"valve": valve, "case": case, "method": label, "rtol": rtol,
                              "error": error, **timing})
                 log(_row_text(rows[-1]))
-        for method in ("RK45", "LSODA"):
+        methods = ["scipy RK45", "scipy LSODA"]
+        if code == L.M1 and numbalsoda_available():
+            numbalsoda_member(vector, code, "DOP853", 1e-3)  # compile or load the callback
+            methods += ["numbalsoda DOP853", "numbalsoda LSODA"]
+        for method in methods:
             for rtol in scipy_rtols:
-                timing, y = time_scipy(vector, code, method, rtol)
-                rows.append({"valve": valve, "case": case, "method": f"scipy {method}",
+                timing, y = time_scipy(vector, code, method.removeprefix("scipy "), rtol,
+                                       repeats=3 if method.startswith("numbalsoda") else 1)
+                rows.append({"valve": valve, "case": case, "method": method,
                              "rtol": rtol, "error": state_error(y, reference), **timing})
                 log(_row_text(rows[-1]))
     numba.set_num_threads(threads)
@@ -212,13 +256,23 @@ def machine() -> dict:
     import scipy
     return {"cpu": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version(), "numba": numba.__version__,
-            "numpy": np.__version__, "scipy": scipy.__version__}
+            "numpy": np.__version__, "scipy": scipy.__version__,
+            "numbalsoda": _version("numbalsoda")}
+
+
+def _version(package: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return None
 
 
 def _row_text(r) -> str:
     return (f"{r['valve']} case {r['case']}  {r['method']:<26} rtol {r['rtol']:.0e}  "
             f"error {r['error']:.2e}  {r['seconds'] * 1e3:9.2f} ms  "
-            f"{r['rhs_evaluations']:>9} rhs  {r['steps']:>7} steps")
+            f"{r['rhs_evaluations']:>9} rhs  "
+            f"{'?' if r['steps'] is None else r['steps']:>7} steps")
 
 
 def matched_text(matched) -> str:

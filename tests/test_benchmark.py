@@ -37,3 +37,44 @@ def test_matched_accuracy_takes_the_cheapest_run_at_least_as_accurate():
     assert matched["scipy RK45"]["method_rtol"] == 1e-5
     assert matched["scipy RK45"]["ratio"] == pytest.approx(75.0)
     assert matched["scipy LSODA"]["ratio"] is None
+
+
+def test_numbalsoda_callback_is_popsims_right_hand_side():
+    """The C callback that numbalsoda calls returns rhs_vector's dy/dt and counts its calls
+    (called here through ctypes, so the test needs no numbalsoda)."""
+    import ctypes
+
+    import numpy as np
+
+    from kernels.constants import member_constants_py
+    from kernels.external import rhs_vector
+    from kernels.external_cfunc import CALLS, orifice_model_rhs, pack_data
+    from kernels.integrate import initial_state
+
+    p = patient_vector(3)
+    c = member_constants_py(p, L.M1)
+    y = np.empty(L.N_STATES)
+    initial_state(p, c, y)
+    y[L.P_AS] = 90.0  # the aortic valve shut, the mitral valve open: both branches
+    data = pack_data(p, c)
+    dydt = np.full(L.N_STATES, np.nan)
+    pointer = ctypes.POINTER(ctypes.c_double)
+    for t in (0.05, 0.2):
+        orifice_model_rhs.ctypes(t, y.ctypes.data_as(pointer), dydt.ctypes.data_as(pointer),
+                                 data.ctypes.data_as(pointer))
+        cache = np.full((L.N_VALVES, L.N_CACHE), np.nan)
+        expected = rhs_vector(t, y, p, c, np.zeros(L.N_VALVES, dtype=np.int64), L.M1, cache)
+        np.testing.assert_array_equal(dydt, expected)
+    assert data[CALLS] == 2
+
+
+def test_numbalsoda_reaches_popsims_state_where_it_installs():
+    pytest.importorskip("numbalsoda")
+    from popsim.benchmark import numbalsoda_member
+
+    vector = patient_vector(3)
+    reference = popsim_final_state(vector, L.M1, 1e-10)
+    for method in ("DOP853", "LSODA"):
+        y, evaluations, _ = numbalsoda_member(vector, L.M1, method, 1e-7)
+        assert state_error(y, reference) < 1e-5
+        assert evaluations > 10_000
