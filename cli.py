@@ -30,7 +30,8 @@ app = typer.Typer(
 OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol",
                  "parameter-set", "set", "waveform", "member", "n", "grade", "seed", "spec",
                  "out", "resume", "threads", "steady-tol", "max-beats", "start", "chunk-size",
-                 "areas", "by", "samples", "parameters", "RESULTS", "kind"}
+                 "areas", "by", "samples", "parameters", "RESULTS", "kind", "scheduler",
+                 "address", "workers"}
 
 
 def _parse_sets(pairs: list[str]) -> dict[str, float]:
@@ -158,10 +159,13 @@ def cohort(
     set_: list[str] = typer.Option([], "--set", help="NAME=VALUE: fix one parameter for every "
                                    "member; repeatable."),
     out: Optional[Path] = typer.Option(None, help="Output Parquet file (default GRADE.parquet, "
-                                       "case-N.parquet or all.parquet)."),
+                                       "case-N.parquet or all.parquet); with --scheduler dask "
+                                       "a Parquet dataset directory of that name."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run of the "
                                 "same request: only the missing chunks are computed."),
-    threads: Optional[int] = typer.Option(None, help="Threads (default: all cores)."),
+    threads: Optional[int] = typer.Option(None, help="Threads (default: all cores); with "
+                                          "--scheduler dask, Numba threads per partition on "
+                                          "each worker (default: the worker's threads)."),
     steady_tol: float = typer.Option(1e-3, help="Steady state: largest beat-to-beat relative "
                                      "change of the summary, in (0, 1)."),
     max_beats: int = typer.Option(30, help="Beats at most; a member still above --steady-tol "
@@ -174,8 +178,17 @@ def cohort(
     start: str = typer.Option("limit-cycle", help="limit-cycle (the nominal patient's periodic "
                               "state, rescaled to each member's blood volume) or paper (the "
                               "paper's start)."),
-    chunk_size: int = typer.Option(250, help="Members per kernel call and per row group."),
+    chunk_size: int = typer.Option(250, help="Members per kernel call and per row group; with "
+                                   "--scheduler dask, per partition (one task, one file)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+    scheduler: str = typer.Option("local", help="local (this process) or dask (partitions on "
+                                  "a Dask cluster; docs/distributed.md)."),
+    address: Optional[str] = typer.Option(None, help="With --scheduler dask: the scheduler of "
+                                          "an existing cluster, tcp://HOST:PORT (default: a "
+                                          "local cluster of --workers processes)."),
+    workers: Optional[int] = typer.Option(None, help="With --scheduler dask and no --address: "
+                                          "worker processes of the local cluster (default: "
+                                          "one per core)."),
 ):
     """Simulate a virtual cohort to steady state: one Parquet row per member."""
     if grade is None and case is None:
@@ -183,38 +196,55 @@ def cohort(
     if out is None:
         out = Path(f"{grade}.parquet" if grade is not None else f"case-{case}.parquet")
     _run_request(dict(n=n, grade=grade, case=case), valve, seed, spec, set_, out, resume,
-                 threads, steady_tol, max_beats, rtol, atol, start, chunk_size, quiet)
+                 threads, steady_tol, max_beats, rtol, atol, start, chunk_size, quiet,
+                 scheduler, address, workers)
 
 
 def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol, max_beats,
-                 rtol, atol, start, chunk_size, quiet):
+                 rtol, atol, start, chunk_size, quiet, scheduler="local", address=None,
+                 workers=None):
     from cohorts.spec import load_spec
     from popsim.cohort import CohortRequest, Progress, set_threads
+    from popsim.distributed import check_options
     from popsim.engine import SolverSettings
     from popsim.errors import InputError
     from popsim.runner import run_to_parquet
 
     if out.suffix != ".parquet":
         raise InputError("out", "a path ending in .parquet", str(out))
+    check_options(scheduler, address, workers, threads)
     request = CohortRequest(
         valve=valve, seed=seed, spec=load_spec(spec), sets=_parse_sets(set_),
         settings=SolverSettings(rtol=rtol, atol=atol), steady_tol=steady_tol,
         max_beats=max_beats, start=start, chunk_size=chunk_size, **kind)
-    used = set_threads(threads)
     progress = Progress(request.size, quiet=quiet, tty=sys.stderr.isatty(),
                         write=lambda text: (sys.stderr.write(text), sys.stderr.flush()))
-    if not quiet:
-        print(f"popsim: {request.size} members ({', '.join(request.groups)}), valve "
-              f"{request.valve.upper()}, seed {seed}, {used} threads -> {out}", file=sys.stderr)
+    command = " ".join(["popsim", *sys.argv[1:]])
+    about = f"popsim: {request.size} members ({', '.join(request.groups)}), valve " \
+        f"{request.valve.upper()}, seed {seed}"
     try:
-        run_to_parquet(request, out, resume=resume, progress=progress,
-                       command=" ".join(["popsim", *sys.argv[1:]]))
+        if scheduler == "dask":
+            from popsim.dataset import check_output
+            from popsim.distributed import describe_cluster, open_client, run_on_dask
+            check_output(out, resume)
+            with open_client(address, workers) as client:
+                if not quiet:
+                    print(f"{about}, {describe_cluster(client)} -> {out}/", file=sys.stderr)
+                run_on_dask(request, out, client, resume=resume, progress=progress,
+                            command=command, threads=threads)
+        else:
+            used = set_threads(threads)
+            if not quiet:
+                print(f"{about}, {used} threads -> {out}", file=sys.stderr)
+            run_to_parquet(request, out, resume=resume, progress=progress, command=command)
     except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished chunks are kept in {out}.parts; rerun the same "
+        what = "partitions" if scheduler == "dask" else "chunks"
+        print(f"\ninterrupted: the finished {what} are kept in {out}.parts; rerun the same "
               "command with --resume to complete it", file=sys.stderr)
         sys.exit(130)
     if not quiet:
-        print(f"wrote {out}", file=sys.stderr)
+        print(f"wrote {out}" + ("/ (a Parquet dataset)" if scheduler == "dask" else ""),
+              file=sys.stderr)
 
 
 def _parse_areas(text: str) -> tuple[float, ...]:
@@ -249,13 +279,19 @@ def sweep(
     rtol: float = typer.Option(1e-5, help="Relative tolerance of tsit5."),
     atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5."),
     start: str = typer.Option("limit-cycle", help="limit-cycle or paper."),
-    chunk_size: int = typer.Option(250, help="Members per kernel call and row group."),
+    chunk_size: int = typer.Option(250, help="Members per kernel call and row group; with "
+                                   "--scheduler dask, per partition."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
+    scheduler: str = typer.Option("local", help="local or dask (docs/distributed.md)."),
+    address: Optional[str] = typer.Option(None, help="With --scheduler dask: an existing "
+                                          "cluster's scheduler, tcp://HOST:PORT."),
+    workers: Optional[int] = typer.Option(None, help="With --scheduler dask and no --address: "
+                                          "local worker processes (default: one per core)."),
 ):
     """One cohort at a grid of aortic opening areas: one table, the area a column."""
     _run_request(dict(n=n, grade=None, areas=_parse_areas(areas)), valve, seed, spec, set_,
                  out, resume, threads, steady_tol, max_beats, rtol, atol, start, chunk_size,
-                 quiet)
+                 quiet, scheduler, address, workers)
 
 
 @app.command()

@@ -81,16 +81,27 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
 class ChunkStore:
     """The ``OUT.parts/`` directory of a run in progress."""
 
+    # What OUT becomes: "file" (this store: one Parquet file) or "dataset" (the Dask run's
+    # directory, popsim.dataset). Recorded in the manifest only when not "file", so a local
+    # manifest reads as before; a resume by the other kind of run is refused by name.
+    layout = "file"
+
     def __init__(self, out: Path, request: CohortRequest, resume: bool):
         self.out = Path(out)
         self.dir = self.out.with_name(self.out.name + ".parts")
         self.fingerprint = request.fingerprint()
+        if self.layout != "file":
+            self.fingerprint["layout"] = self.layout
         manifest = self.dir / MANIFEST
         if self.dir.exists() and not resume:
             raise InputError("resume", f"given to continue the interrupted run in {self.dir} "
                              "(or remove that directory to start again)")
         if resume and manifest.exists():
             saved = json.loads(manifest.read_text())
+            if saved.get("layout", "file") != self.layout:
+                started = "dask" if saved.get("layout") == "dataset" else "local"
+                raise InputError("scheduler", f"{started} to resume the run in {self.dir} (it "
+                                 f"was started with --scheduler {started})")
             for key, value in self.fingerprint.items():
                 if json.dumps(saved.get(key), sort_keys=True) != json.dumps(value,
                                                                              sort_keys=True):

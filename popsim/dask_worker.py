@@ -1,0 +1,143 @@
+"""What runs on a Dask worker: one partition of a cohort, and the kernels' warm-up.
+
+A task carries everything its rows depend on (the request and the partition's slice of the
+sampled members), runs the same Numba kernel as a local run and returns the partition as
+Parquet bytes. The worker writes nothing: the client saves what comes back, so a task that Dask
+runs again after a worker was lost cannot write a row twice, and workers need no filesystem
+shared with the client. Imported only on the Dask path (it needs ``distributed``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import hashlib
+import importlib.util
+import os
+import signal
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from distributed import WorkerPlugin, get_worker
+
+import popsim
+from popsim.cohort import CohortRequest, Members, run_chunk
+from popsim.results import chunk_table
+
+# The kernel holds the GIL and runs its own prange threads: two tasks of one worker calling it
+# at once would oversubscribe the cores (and compete for a first compile). Tasks of a worker
+# therefore take turns, each with the worker's threads as Numba threads.
+_KERNEL_LOCK = threading.Lock()
+_PARTITIONS_RUN = 0
+
+
+@dataclass(frozen=True)
+class Partition:
+    """Members lo..hi-1 of a request, as sampled by the client."""
+    index: int
+    lo: int
+    hi: int
+    request: CohortRequest
+    members: Members
+    metadata: dict[str, str]       # the output's schema metadata (units, provenance, ...)
+    code: str                      # code_identity() of the client
+    threads: int | None = None     # Numba threads per task; None: the worker's threads
+
+    @property
+    def rows(self) -> int:
+        return self.hi - self.lo
+
+
+def slice_members(members: Members, lo: int, hi: int) -> Members:
+    """Copies, so that a task pickles its own members and not the whole cohort."""
+    return Members(members.params[:, lo:hi].copy(), members.starts[lo:hi].copy(),
+                   members.group[lo:hi].copy(), members.male[lo:hi].copy(),
+                   members.member_id[lo:hi].copy())
+
+
+def _numba_threads(requested: int | None) -> int:
+    try:
+        threads = requested or get_worker().state.nthreads
+    except ValueError:  # not on a worker (called directly, in tests)
+        threads = requested or numba.config.NUMBA_NUM_THREADS
+    return max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+
+
+@functools.cache
+def code_identity() -> str:
+    """What the rows depend on besides the request: popsim's sources (every module of its
+    three packages, so that none that computes or writes a row is missed) and the numerical
+    libraries' versions. Client and workers must agree, or the dataset could mix rows of
+    different code."""
+    digest = hashlib.sha256()
+    for package in ("popsim", "kernels", "cohorts"):
+        folder = Path(importlib.util.find_spec(package).origin).parent
+        for source in sorted(folder.glob("*.py")):
+            digest.update(f"{package}/{source.name}".encode() + source.read_bytes())
+    return f"popsim {popsim.__version__} (sources {digest.hexdigest()[:12]}), numba " \
+        f"{numba.__version__}, numpy {np.__version__}, pyarrow {pa.__version__}"
+
+
+def run_partition(part: Partition) -> tuple[int, bytes]:
+    """Integrate one partition; returns (index, its rows as Parquet bytes)."""
+    global _PARTITIONS_RUN
+    if part.code != code_identity():
+        raise RuntimeError(f"this worker runs {code_identity()}, the client {part.code}: "
+                           "install the same popsim and libraries on every worker")
+    with _KERNEL_LOCK:
+        numba.set_num_threads(_numba_threads(part.threads))  # thread-local in Numba
+        result = run_chunk(part.request, part.members, 0, part.rows)
+        _PARTITIONS_RUN += 1
+    table = chunk_table(part.request, part.members, 0, part.rows, result)
+    table = table.replace_schema_metadata({k.encode(): v.encode()
+                                           for k, v in part.metadata.items()})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return part.index, sink.getvalue().to_pybytes()
+
+
+def warm_kernels() -> None:
+    """Load (from Numba's on-disk cache) or compile the cohort kernel: one member, two beats
+    of M1, with the argument types of every real call, so one compile serves every request."""
+    from popsim.engine import SolverSettings, run_cohort
+    from popsim.model import VALVE_MODELS
+    from popsim.parameters import default_vector
+
+    with _KERNEL_LOCK:
+        run_cohort(default_vector()[:, None], VALVE_MODELS["M1"], SolverSettings(), 2, 2, 1e-3)
+
+
+class WarmKernels(WorkerPlugin):
+    """Registered by the client: every worker, and every worker that joins or is restarted
+    later, loads the kernel once before its first partition. The warm-up runs in a thread so
+    that the worker keeps answering the scheduler during a cold compile."""
+
+    async def setup(self, worker) -> None:
+        await asyncio.to_thread(warm_kernels)
+
+
+class LeaveInterruptsToTheClient(WorkerPlugin):
+    """For the workers of a local cluster popsim starts: they share the terminal's process
+    group, so Ctrl-C reaches them too. The client stops them itself after saving what is
+    done; without this each worker would print its own KeyboardInterrupt traceback."""
+
+    def setup(self, worker) -> None:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def worker_stats() -> dict:
+    """For tests and diagnostics, run with ``client.run``: partitions this worker process
+    ran, and how often the cohort kernel was compiled or loaded from the disk cache."""
+    from kernels.cohort import simulate_cohort
+
+    stats = simulate_cohort.stats
+    return {"pid": os.getpid(), "partitions": _PARTITIONS_RUN,
+            "signatures": len(simulate_cohort.signatures),
+            "kernel_loads": sum(stats.cache_hits.values()) + sum(stats.cache_misses.values())}
+

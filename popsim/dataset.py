@@ -1,0 +1,106 @@
+"""Cohort results as a partitioned Parquet dataset: one file per partition, for Dask runs.
+
+While the run goes on, ``OUT.parts/`` holds ``part-NNNNNN.parquet`` files (each written to a
+temporary name and renamed, so a kill never leaves half a partition) beside the same manifest
+as a local run's chunks (popsim.results.ChunkStore), so ``--resume`` keeps what is there. At the
+end the directory gets the dataset's ``_common_metadata`` (the schema with popsim's metadata)
+and ``_metadata`` (that schema plus every partition's row groups) and is renamed to ``OUT``: a
+directory under the final name is always complete. Partition files are named by index, so the
+dataset read in file-name order lists the members in order.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from popsim.errors import InputError
+from popsim.results import MANIFEST, ChunkStore
+
+COMMON_METADATA = "_common_metadata"
+METADATA = "_metadata"
+
+
+def check_replaceable(out: Path) -> None:
+    """A dataset may replace a file (as a local run replaces its file) or an earlier popsim
+    dataset, never a directory of something else."""
+    out = Path(out)
+    if not out.is_dir():
+        return
+    common = out / COMMON_METADATA
+    meta = pq.read_schema(common).metadata if common.is_file() else None
+    if not meta or b"popsim.request" not in meta:
+        raise InputError("out", "a new path, a file or an earlier popsim dataset (it is a "
+                         "directory popsim did not write)", str(out))
+
+
+def check_output(out: Path, resume: bool) -> None:
+    """What DatasetStore will find wrong with ``out``, checked before a cluster is started or
+    contacted for nothing."""
+    out = Path(out)
+    check_replaceable(out)
+    parts = out.with_name(out.name + ".parts")
+    if parts.exists() and not resume:
+        raise InputError("resume", f"given to continue the interrupted run in {parts} "
+                         "(or remove that directory to start again)")
+
+
+class DatasetStore(ChunkStore):
+    """``OUT.parts/`` of a Dask run: partitions arrive as Parquet bytes from the workers."""
+
+    layout = "dataset"
+
+    def path(self, index: int) -> Path:
+        return self.dir / f"part-{index:06d}.parquet"
+
+    def save_bytes(self, index: int, data: bytes, rows: int) -> None:
+        """One partition's Parquet file, checked for its row count, renamed into place."""
+        found = pq.ParquetFile(pa.BufferReader(data)).metadata.num_rows
+        if found != rows:
+            raise RuntimeError(f"partition {index} came back with {found} rows, not {rows}")
+        path = self.path(index)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=self.dir)
+        try:
+            with os.fdopen(fd, "wb") as file:
+                file.write(data)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    def finish(self, n_parts: int, metadata: dict[str, str]) -> None:
+        """The dataset's metadata files, then the directory renamed to OUT."""
+        parts = [self.path(i) for i in range(n_parts)]
+        schema = pq.read_schema(parts[0]).with_metadata(
+            {k.encode(): v.encode() for k, v in metadata.items()})
+        footers = []
+        for part in parts:
+            footer = pq.read_metadata(part)
+            footer.set_file_path(part.name)  # relative to _metadata, so the dataset can move
+            footers.append(footer)
+        pq.write_metadata(schema, self.dir / COMMON_METADATA)
+        pq.write_metadata(schema, self.dir / METADATA, metadata_collector=footers)
+        for leftover in self.dir.glob(".*.partial"):  # of a write a kill interrupted
+            leftover.unlink()
+        (self.dir / MANIFEST).unlink()
+        _replace_directory(self.dir, self.out)
+
+
+def _replace_directory(source: Path, out: Path) -> None:
+    """Rename ``source`` to ``out``; an earlier ``out`` is first moved aside, so no reader ever
+    sees a mixture of the old and the new."""
+    aside = None
+    if out.exists() or out.is_symlink():
+        aside = out.with_name(f".{out.name}.replaced-{os.getpid()}")
+        os.replace(out, aside)
+    os.replace(source, out)
+    if aside is not None:
+        if aside.is_dir() and not aside.is_symlink():
+            shutil.rmtree(aside)
+        else:
+            aside.unlink()

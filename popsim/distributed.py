@@ -1,0 +1,253 @@
+"""Cohorts past one machine: partitions of members run on a Dask cluster, one Parquet dataset.
+
+The client samples every member (the same ``build_members`` as a local run, so the rows do not
+depend on where or in how many pieces they run), splits them into partitions of
+``request.chunk_size`` members and submits each partition with its slice of the members. A
+worker runs the same Numba kernel on it and sends the rows back as Parquet bytes; the client
+saves each partition as it completes (popsim.dataset.DatasetStore). Dask reschedules the tasks
+of a lost worker; a partition's file is named by its index and written once, by the client, so
+no row is lost or doubled. Dask is imported only here and in popsim.dask_worker, never by a
+local run: ``pip install "popsim[dask]"``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import time
+from collections import deque
+from contextlib import contextmanager, suppress
+from pathlib import Path
+from typing import Iterator
+from urllib.parse import urlsplit
+
+from popsim import __version__
+from popsim.cohort import CohortRequest, Progress, build_members
+from popsim.dataset import DatasetStore, check_output
+from popsim.errors import InputError
+from popsim.results import output_metadata
+
+SCHEDULERS = ("local", "dask")
+ADDRESS_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
+CONNECT_TIMEOUT = "5s"       # a scheduler answers in milliseconds; a wrong address fails fast
+PLUGIN_NAME = "popsim-warm-kernels"
+IN_FLIGHT_PER_WORKER = 2     # one partition running, one waiting: a short tail, little held
+INSTALL_HINT = 'pip install "popsim[dask]"'
+
+
+def check_options(scheduler: str, address: str | None, workers: int | None,
+                  threads: int | None) -> None:
+    """The Dask options, before anything is imported or started."""
+    if scheduler not in SCHEDULERS:
+        raise InputError("scheduler", "one of " + ", ".join(SCHEDULERS), scheduler)
+    if scheduler == "local":
+        for name, value in (("address", address), ("workers", workers)):
+            if value is not None:
+                raise InputError(name, "given only with --scheduler dask", value)
+        return
+    if workers is not None and address is not None:
+        raise InputError("workers", "left out with --address (the cluster's own workers run "
+                         "the partitions)", workers)
+    if workers is not None and workers < 1:
+        raise InputError("workers", "an integer >= 1", workers)
+    if threads is not None and threads < 1:
+        raise InputError("threads", "an integer >= 1", threads)
+    if address is not None:
+        check_address(address)
+
+
+def check_address(address: str) -> str:
+    allowed = "a Dask scheduler address, SCHEME://HOST:PORT with SCHEME one of " + \
+        ", ".join(ADDRESS_SCHEMES)
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError:
+        raise InputError("address", allowed, address) from None
+    if parts.scheme not in ADDRESS_SCHEMES or not parts.hostname or port is None \
+            or parts.path not in ("", "/"):
+        raise InputError("address", allowed, address)
+    return address
+
+
+def import_distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise InputError("scheduler", f"local, or dask once Dask is installed ({INSTALL_HINT})",
+                         "dask") from None
+    return distributed
+
+
+def local_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+@contextmanager
+def open_client(address: str | None = None, workers: int | None = None,
+                quiet_logs: bool = True) -> Iterator:
+    """A client of the scheduler at ``address``, or of a local cluster of ``workers`` worker
+    processes (default: one per core) sharing the cores; closed (and the cluster stopped)
+    on exit."""
+    distributed = import_distributed()
+    if quiet_logs:  # the command line reports progress itself
+        logging.getLogger("distributed").setLevel(logging.ERROR)
+    if address is not None:
+        check_address(address)
+        try:
+            client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError) as err:
+            reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise InputError("address", f"a reachable Dask scheduler, SCHEME://HOST:PORT "
+                             f"({reason})", address) from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    # Compile (or load) the kernel here first: the workers then load it from the on-disk
+    # cache this machine shares with them, instead of each compiling it at once.
+    from popsim.dask_worker import warm_kernels
+    warm_kernels()
+    cores = local_cores()
+    workers = workers or cores
+    with distributed.LocalCluster(n_workers=workers, threads_per_worker=max(1, cores // workers),
+                                  processes=True, dashboard_address=None,
+                                  silence_logs=logging.ERROR) as cluster, \
+            distributed.Client(cluster) as client:
+        from popsim.dask_worker import LeaveInterruptsToTheClient
+        client.register_plugin(LeaveInterruptsToTheClient(), name="popsim-leave-interrupts")
+        yield client
+
+
+def describe_cluster(client) -> str:
+    threads = client.nthreads()
+    return f"{len(threads)} Dask workers, {sum(threads.values())} threads at " \
+        f"{client.scheduler.address}"
+
+
+def partition_key_prefix(request: CohortRequest) -> str:
+    """Task keys are this and the partition's index: the same partition of the same request
+    is the same task (a rescheduled task stays itself), and two requests on one cluster never
+    share a key."""
+    digest = hashlib.sha256(json.dumps(request.fingerprint(), sort_keys=True).encode())
+    return f"popsim-partition-{digest.hexdigest()[:16]}"
+
+
+@contextmanager
+def _warm_workers(client) -> Iterator[None]:
+    """Every worker (and every one that joins during the run) loads the kernel once, before
+    its first partition; a cluster whose workers cannot even import popsim is told apart here,
+    in one line. The plugin is removed after the run: the scheduler would otherwise hand it to
+    every worker that joins later, whatever that worker is for."""
+    from popsim.dask_worker import WarmKernels
+    try:
+        client.register_plugin(WarmKernels(), name=PLUGIN_NAME)
+    except Exception as err:  # the worker's own error, whatever it is, is the reason
+        _unregister(client)
+        reason = (str(err).splitlines() or [type(err).__name__])[0]
+        raise InputError("address", f"a Dask cluster whose workers run popsim {__version__} "
+                         f"(a worker: {type(err).__name__}: {reason})",
+                         client.scheduler.address) from None
+    try:
+        yield
+    finally:
+        _unregister(client)
+
+
+def _unregister(client) -> None:
+    with suppress(Exception):  # a cluster already gone needs no clean-up
+        client.unregister_worker_plugin(PLUGIN_NAME)
+
+
+def partition_bounds(request: CohortRequest) -> list[tuple[int, int]]:
+    return [(lo, min(lo + request.chunk_size, request.size))
+            for lo in range(0, request.size, request.chunk_size)]
+
+
+def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
+                progress: Progress | None = None, command: str | None = None,
+                threads: int | None = None) -> Path:
+    """Run ``request`` on the cluster of ``client`` into the dataset directory ``out``.
+
+    Partitions saved by an interrupted run are kept and, with ``resume=True``, not computed
+    again. Returns ``out``."""
+    out = Path(out)
+    check_output(out, resume)
+    with _warm_workers(client):  # before anything is written: a cluster that cannot run
+        store = DatasetStore(out, request, resume)  # popsim leaves no trace
+        members = build_members(request)
+        _run_partitions(request, members, store, client, progress, command, threads)
+    return out
+
+
+def _run_partitions(request: CohortRequest, members, store: DatasetStore, client,
+                    progress: Progress | None, command: str | None, threads: int | None):
+    from popsim.dask_worker import Partition, code_identity, run_partition, slice_members
+
+    bounds = partition_bounds(request)
+    done = store.done(len(bounds))
+    metadata = output_metadata(request, command)
+    progress = progress or Progress(request.size, quiet=True)
+    waiting = deque(i for i in range(len(bounds)) if i not in done)
+    progress.begin(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in done))
+
+    code = code_identity()
+    key_prefix = partition_key_prefix(request)
+    submitted = {}  # index -> future, until its partition is saved
+
+    def submit(index: int):
+        lo, hi = bounds[index]
+        part = Partition(index, lo, hi, request, slice_members(members, lo, hi), metadata,
+                         code, threads)
+        submitted[index] = client.submit(run_partition, part, retries=0, pure=False,
+                                         key=f"{key_prefix}-{index:06d}")
+        return submitted[index]
+
+    # with_results: the rows are fetched from the workers in the background while the loop
+    # saves the previous partition
+    running = import_distributed().as_completed(loop=client.loop, with_results=True)
+    workers = _WorkerCount(client)
+    try:
+        _top_up(workers, running, waiting, submit)
+        for future, (index, data) in running:
+            lo, hi = bounds[index]
+            store.save_bytes(index, data, hi - lo)
+            del submitted[index]
+            future.release()  # the scheduler forgets the rows once they are saved
+            progress.update(hi - lo)
+            _top_up(workers, running, waiting, submit)
+    except BaseException:
+        # Ctrl-C or a failed partition: stop the cluster's work on this run; what is saved
+        # stays for --resume.
+        client.cancel(list(submitted.values()))
+        raise
+    progress.update(0, final=True)
+    store.finish(len(bounds), metadata)
+
+
+class _WorkerCount:
+    """Workers on the cluster, asked of the scheduler at most once a second."""
+
+    def __init__(self, client, every_s: float = 1.0):
+        self.client, self.every_s = client, every_s
+        self._count, self._asked = 0, -math.inf
+
+    def __call__(self) -> int:
+        if time.monotonic() - self._asked >= self.every_s:
+            self._count, self._asked = len(self.client.nthreads()), time.monotonic()
+        return self._count
+
+
+def _top_up(workers: _WorkerCount, running, waiting: deque, submit) -> None:
+    """Keep about IN_FLIGHT_PER_WORKER partitions per worker submitted: the scheduler and the
+    client hold only those, a worker that joins gets work, and the run's tail stays short."""
+    limit = IN_FLIGHT_PER_WORKER * max(1, workers())
+    while waiting and running.count() < limit:
+        running.add(submit(waiting.popleft()))
