@@ -417,9 +417,10 @@ def bench(
     as_json: Optional[Path] = typer.Option(None, "--json", help="Also write the results as "
                                            "JSON to this file."),
 ):
-    """popsim against scipy's solve_ivp (RK45, LSODA) on the same model and members, in one
-    process: error against a tight reference, time per member, evaluations, steps, and the
-    ratio at matched accuracy. numbalsoda is not compared: it does not build here."""
+    """popsim against scipy's solve_ivp (RK45, LSODA) and, where it is installed, numbalsoda
+    (DOP853, LSODA; valve model 1 only, it has no events) on the same model and members, in
+    one process: error against a tight reference, time per member, evaluations, steps, and the
+    ratio at matched accuracy."""
     import json as json_module
     from popsim.benchmark import matched_text, run_benchmark
 

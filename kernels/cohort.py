@@ -1,7 +1,8 @@
 """The parallel driver: one member per loop iteration, prange over members.
 
 Members are independent and each is integrated by the same serial code, so a member's result
-does not depend on the number of threads or on which other members share the call.
+does not depend on the number of threads or on which other members share the call. The driver
+releases the GIL (nogil): a Dask worker running a partition still answers its scheduler.
 """
 
 import numpy as np
@@ -12,7 +13,7 @@ from kernels.integrate import N_COUNTERS, N_WAVE_COLUMNS, simulate_member
 from kernels.summary import N_SUMMARIES
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, nogil=True)
 def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                     error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
                     max_steps_per_beat, starts, summaries, previous, counters, status, beats,

@@ -74,7 +74,7 @@ def controller_factor(err_norm, error_order):
 
     An exp and a log. The exponent 1/q instead, two square roots for Tsit5, was measured
     (benchmarks/bench_levers.py): no time saved beyond this machine's noise, and at rtol 1e-4
-    2.5 times the rejected steps of M3 and 13% more evaluations; not kept."""
+    about 3 times the rejected steps of M3 and 7-14% more evaluations; not kept."""
     return SAFETY * math.exp(-math.log(err_norm) / (error_order + 1.0))
 
 

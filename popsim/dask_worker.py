@@ -29,8 +29,8 @@ import popsim
 from popsim.cohort import CohortRequest, Members, run_chunk
 from popsim.results import chunk_table
 
-# The kernel holds the GIL and runs its own prange threads: two tasks of one worker calling it
-# at once would oversubscribe the cores (and compete for a first compile). Tasks of a worker
+# The kernel runs its own prange threads: two tasks of one worker calling it at once would
+# oversubscribe the cores (and compete for a first compile). Tasks of a worker
 # therefore take turns, each with the worker's threads as Numba threads.
 _KERNEL_LOCK = threading.Lock()
 _PARTITIONS_RUN = 0
