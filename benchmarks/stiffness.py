@@ -8,7 +8,9 @@ right-hand side's Jacobian (central differences) and h |lambda|. Tsit5's stabili
 the negative real axis ends near 3.5: where h |lambda| sits at 2-3.3 step after step, the
 controller is held by stability and a cheaper error estimate or a looser tolerance buys
 nothing; only a method that treats the stiff mode implicitly takes longer steps. Also prints
-how the steps spread over the beat.
+how the steps spread over the beat, and what an implicit method gains in steps: scipy's Radau
+(order 5, implicit) on the same right-hand side and stops, against popsim's Tsit5, steps per
+beat and error after 10 beats (as in popsim bench).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 from kernels import layout as L
 from kernels.constants import member_constants_py
 from kernels.external import rhs_vector
+from popsim.benchmark import popsim_final_state, scipy_member, state_error, time_popsim
 from popsim.engine import SolverSettings, run_member_with_waveform
 from popsim.model import patient_vector
 
@@ -65,6 +68,15 @@ def main() -> None:
     edges = np.linspace(0.0, period, 11)
     counts, _ = np.histogram(t[1:], edges)
     print("steps per tenth of the beat: " + " ".join(str(n) for n in counts))
+
+    reference = popsim_final_state(p, code, 1e-10)
+    print("steps per beat over 10 beats from the paper's start, and the error after them:")
+    for rtol in (1e-4, 1e-5):
+        mine = time_popsim(p, code, rtol, threads=1, repeats=1)
+        error = state_error(popsim_final_state(p, code, rtol), reference)
+        y, _, steps = scipy_member(p, code, "Radau", rtol)
+        print(f"  rtol {rtol:.0e}: popsim tsit5 {mine['steps'] / BEATS:6.0f} (error {error:.1e}), "
+              f"scipy Radau {steps / BEATS:6.0f} (error {state_error(y, reference):.1e})")
 
 
 if __name__ == "__main__":
