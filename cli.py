@@ -91,7 +91,8 @@ def simulate(
                                             "ratios, Reynolds numbers and M3 loss coefficients "
                                             "against time [s] to this Parquet file."),
     member: Optional[str] = typer.Option(None, help="FILE.parquet:ROW: re-simulate one member "
-                                         "of a cohort file (row number from 0) with its "
+                                         "of a cohort file or Dask dataset directory (row "
+                                         "number from 0) with its "
                                          "parameters, start and solver settings; the other "
                                          "model options are then ignored."),
 ):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -19,7 +20,8 @@ from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
 
 
 def read_member(reference: str) -> tuple[dict, dict]:
-    """(row, request fingerprint) of FILE.parquet:ROW."""
+    """(row, request fingerprint) of FILE.parquet:ROW, FILE a cohort file or the dataset
+    directory of a Dask run (ROW counts over its parts in name order, as readers see them)."""
     path, sep, row = reference.rpartition(":")
     if not sep or not path:
         raise InputError("member", "FILE.parquet:ROW", reference)
@@ -27,19 +29,25 @@ def read_member(reference: str) -> tuple[dict, dict]:
         index = int(row)
     except ValueError:
         raise InputError("member", "FILE.parquet:ROW with ROW an integer", reference) from None
+    files = sorted(Path(path).glob("part-*.parquet")) if Path(path).is_dir() else [Path(path)]
+    if not files:
+        raise InputError("member", "a popsim cohort file or dataset directory", path)
     try:
-        parquet = pq.ParquetFile(path)
+        parts = [pq.ParquetFile(file) for file in files]
     except (OSError, pa.ArrowInvalid) as err:
         raise InputError("member", "a readable popsim cohort file", f"{path}: {err}") from None
-    n_rows = parquet.metadata.num_rows
+    n_rows = sum(part.metadata.num_rows for part in parts)
     if not 0 <= index < n_rows:
         raise InputError("member", f"a row in [0, {n_rows - 1}]", index)
-    meta = parquet.schema_arrow.metadata or {}
+    meta = parts[0].schema_arrow.metadata or {}
     if b"popsim.request" not in meta:
         raise InputError("member", "a popsim cohort file (no popsim.request metadata)", path)
     fingerprint = json.loads(meta[b"popsim.request"])["fingerprint"]
-    table = parquet.read().slice(index, 1).to_pylist()[0]
-    return table, fingerprint
+    for part in parts:
+        if index < part.metadata.num_rows:
+            return part.read().slice(index, 1).to_pylist()[0], fingerprint
+        index -= part.metadata.num_rows
+    raise AssertionError("unreachable: index checked against the row count")
 
 
 def simulate_member_row(reference: str, waveform: bool = False) -> SimulationResult:

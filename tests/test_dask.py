@@ -77,10 +77,16 @@ def test_rows_equal_a_local_run_in_any_partitioning(client, tmp_path):
         pd.testing.assert_frame_equal(local, frame, check_exact=True)
         via_metadata = ds.parquet_dataset(out / "_metadata").to_table().to_pandas()
         pd.testing.assert_frame_equal(local, via_metadata, check_exact=True)
-    # popsim's own readers: analyze and plot take the directory, simulate --member a part
+    # popsim's own readers: analyze and plot take the directory, simulate --member a part or
+    # the directory, rows counted over the parts
     pd.testing.assert_frame_equal(local, read_results(out), check_exact=True)
     again = simulate_member_row(f"{out}/part-000001.parquet:1")  # member 5: 4 per partition
     assert again.summary["ao_mean_gradient_mmhg"] == local.ao_mean_gradient_mmhg[5]
+    for row in (5, 13):
+        again = simulate_member_row(f"{out}:{row}")
+        assert again.summary["ao_mean_gradient_mmhg"] == local.ao_mean_gradient_mmhg[row]
+    with pytest.raises(InputError, match=r"a row in \[0, 13\]"):
+        simulate_member_row(f"{out}:14")
     # the dataset's schema metadata is the local file's (units, seed, definition, request)
     local_meta = pq.read_schema(tmp_path / "local.parquet").metadata
     meta = pq.read_schema(out / "_common_metadata").metadata
