@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.errors import InputError
-from popsim.results import MANIFEST, ChunkStore
+from popsim.io import atomic_path
+from popsim.results import MANIFEST, ChunkStore, check_no_interrupted_run
 
 COMMON_METADATA = "_common_metadata"
 METADATA = "_metadata"
@@ -44,10 +44,7 @@ def check_output(out: Path, resume: bool) -> None:
     contacted for nothing."""
     out = Path(out)
     check_replaceable(out)
-    parts = out.with_name(out.name + ".parts")
-    if parts.exists() and not resume:
-        raise InputError("resume", f"given to continue the interrupted run in {parts} "
-                         "(or remove that directory to start again)")
+    check_no_interrupted_run(out, resume)
 
 
 class DatasetStore(ChunkStore):
@@ -63,15 +60,8 @@ class DatasetStore(ChunkStore):
         found = pq.ParquetFile(pa.BufferReader(data)).metadata.num_rows
         if found != rows:
             raise RuntimeError(f"partition {index} came back with {found} rows, not {rows}")
-        path = self.path(index)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=self.dir)
-        try:
-            with os.fdopen(fd, "wb") as file:
-                file.write(data)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(self.path(index)) as tmp:
+            tmp.write_bytes(data)
 
     def finish(self, n_parts: int, metadata: dict[str, str]) -> None:
         """The dataset's metadata files, then the directory renamed to OUT."""

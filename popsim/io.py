@@ -7,7 +7,9 @@ import os
 import platform
 import sys
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -34,19 +36,26 @@ def provenance() -> dict[str, str]:
     }
 
 
-def write_table_atomically(table: pa.Table, path: Path) -> None:
-    """Write to a temporary file beside ``path`` and rename it into place, so that a file under
-    the final name is always complete."""
+@contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write to, renamed into place when the block ends
+    without an error (removed otherwise), so that a file under the final name is always
+    complete."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     os.close(fd)
     try:
-        pq.write_table(table, tmp)
+        yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_table_atomically(table: pa.Table, path: Path) -> None:
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
 
 
 def write_waveform(result, path: Path) -> None:

@@ -78,6 +78,18 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
     return pa.table({k: pa.array(v) for k, v in columns.items()})
 
 
+def parts_directory(out: Path) -> Path:
+    return Path(out).with_name(Path(out).name + ".parts")
+
+
+def check_no_interrupted_run(out: Path, resume: bool) -> None:
+    """Without --resume, an interrupted run's ``OUT.parts/`` is neither reused nor removed."""
+    parts = parts_directory(out)
+    if parts.exists() and not resume:
+        raise InputError("resume", f"given to continue the interrupted run in {parts} "
+                         "(or remove that directory to start again)")
+
+
 class ChunkStore:
     """The ``OUT.parts/`` directory of a run in progress."""
 
@@ -88,14 +100,12 @@ class ChunkStore:
 
     def __init__(self, out: Path, request: CohortRequest, resume: bool):
         self.out = Path(out)
-        self.dir = self.out.with_name(self.out.name + ".parts")
+        self.dir = parts_directory(self.out)
         self.fingerprint = request.fingerprint()
         if self.layout != "file":
             self.fingerprint["layout"] = self.layout
         manifest = self.dir / MANIFEST
-        if self.dir.exists() and not resume:
-            raise InputError("resume", f"given to continue the interrupted run in {self.dir} "
-                             "(or remove that directory to start again)")
+        check_no_interrupted_run(self.out, resume)
         if resume and manifest.exists():
             saved = json.loads(manifest.read_text())
             if saved.get("layout", "file") != self.layout:
