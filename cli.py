@@ -176,9 +176,10 @@ def cohort(
                                "carry up to 0.5% of noise from beat to beat: more than the "
                                "steady-state tolerance."),
     atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5 (> 0)."),
-    start: str = typer.Option("limit-cycle", help="limit-cycle (the nominal patient's periodic "
-                              "state, rescaled to each member's blood volume) or paper (the "
-                              "paper's start)."),
+    start: str = typer.Option("fitted", help="fitted (each member's limit cycle predicted from "
+                              "64 pilot members of its group), limit-cycle (the nominal "
+                              "patient's periodic state, rescaled to each member's blood "
+                              "volume) or paper (the paper's start)."),
     chunk_size: int = typer.Option(250, help="Members per kernel call and per row group; with "
                                    "--scheduler dask, per partition (one task, one file)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress output."),
@@ -279,7 +280,7 @@ def sweep(
     max_beats: int = typer.Option(30, help="Beats at most."),
     rtol: float = typer.Option(1e-5, help="Relative tolerance of tsit5."),
     atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5."),
-    start: str = typer.Option("limit-cycle", help="limit-cycle or paper."),
+    start: str = typer.Option("fitted", help="fitted, limit-cycle or paper (see cohort)."),
     chunk_size: int = typer.Option(250, help="Members per kernel call and row group; with "
                                    "--scheduler dask, per partition."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress output."),

@@ -5,7 +5,8 @@
 Times popsim's kernel over the same sampled members with 1 and 2 threads (parallel efficiency
 = t1 / (2 t2)), the whole `popsim cohort` path (sampling, start states, kernel, Parquet) in a
 fresh process, and compile time apart (a fresh process with an empty cache). It also counts
-the beats each member needs from the paper's start and from popsim's limit-cycle start.
+the beats each member needs from each start strategy (fitted, the default; limit-cycle; the
+paper's), with the fitted start's pilot runs timed apart.
 """
 
 from __future__ import annotations
@@ -56,8 +57,16 @@ def main() -> None:
     t1, out = kernel_seconds(request, members, 1)
     t2, out2 = kernel_seconds(request, members, min(2, numba.config.NUMBA_NUM_THREADS))
     assert np.array_equal(out["summaries"], out2["summaries"], equal_nan=True)
-    paper = CohortRequest(n=min(args.n, 200), grade="severe", valve="M3", seed=0, start="paper")
-    paper_beats = run_chunk(paper, build_members(paper), 0, paper.size)["beats"].mean()
+    started = time.perf_counter()
+    build_members(request)  # sampling, the nominal limit cycle and the fitted start's pilots
+    build_s = time.perf_counter() - started
+    other_beats = {}
+    for start in ("limit-cycle", "paper"):
+        other = CohortRequest(n=min(args.n, 400), grade="severe", valve="M3", seed=0,
+                              start=start)
+        other_beats[start] = float(run_chunk(other, build_members(other), 0,
+                                             other.size)["beats"].mean())
+    fitted_same = float(out["beats"][:min(args.n, 400)].mean())
     with tempfile.TemporaryDirectory() as cold:
         whole_cold = end_to_end(20, cold)
     whole = end_to_end(args.n, None)
@@ -68,8 +77,9 @@ def main() -> None:
         "parallel_efficiency": t1 / (2 * t2),
         "members_per_s_2_threads": args.n / t2,
         "end_to_end_s": whole, "projected_10000_s": whole * 10_000 / args.n,
-        "beats_mean_limit_cycle_start": float(out["beats"].mean()),
-        "beats_mean_paper_start": float(paper_beats),
+        "build_members_s": build_s,
+        "beats_mean_fitted_start": float(out["beats"].mean()),
+        "beats_mean_first_400": {"fitted": fitted_same, **other_beats},
         "not_converged": int((out["status"] != 0).sum()),
         "compile_and_20_members_fresh_cache_s": whole_cold,
     }
@@ -79,9 +89,11 @@ def main() -> None:
           f"{report['parallel_efficiency']:.0%}; {report['members_per_s_2_threads']:.0f} members/s")
     print(f"popsim cohort end to end (cached kernels): {whole:.1f} s, "
           f"projected {report['projected_10000_s']:.0f} s for 10,000 members")
-    print(f"beats to steady state (0.1%): {report['beats_mean_limit_cycle_start']:.1f} from the "
-          f"limit-cycle start, {report['beats_mean_paper_start']:.1f} from the paper's start; "
+    print(f"beats to steady state (0.1%): {report['beats_mean_fitted_start']:.2f} from the fitted "
+          f"start (the default); over the first 400 members {fitted_same:.2f} fitted, "
+          f"{other_beats['limit-cycle']:.2f} limit-cycle, {other_beats['paper']:.2f} paper; "
           f"{report['not_converged']} of {args.n} not converged in 30 beats")
+    print(f"sampling, nominal cycle and pilots (build_members): {build_s:.1f} s")
     print(f"compile apart: a fresh process with an empty cache takes {whole_cold:.0f} s for 20 "
           "members (almost all of it compiling)")
     if args.json_path:

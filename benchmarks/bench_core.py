@@ -67,9 +67,8 @@ def time_member(code: int, case: int, repeats: int) -> dict:
     wave = np.empty((1, N_WAVE_COLUMNS))
     count = np.zeros(1, dtype=np.int64)
     args = (p, code, TSIT5.c, TSIT5.a, TSIT5.b, TSIT5.b_error, TSIT5.dense, TSIT5.error_order,
-            1e-4, 1e-6, 0.0, BEATS, BEATS, 0.0, 200_000, np.full(L.N_STATES, np.nan), summary,
-            previous, counters, False,
-            wave, count)
+            1e-4, 1e-6, 0.0, BEATS, BEATS, 0.0, 200_000, np.full(L.N_STATES, np.nan),
+            np.empty(L.N_STATES), summary, previous, counters, False, wave, count)
     simulate_member(*args)  # compiled or loaded from the cache: not timed
     times = []
     for _ in range(repeats):

@@ -16,13 +16,13 @@ from kernels.summary import N_SUMMARIES
 @njit(parallel=True, cache=True, nogil=True)
 def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                     error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-                    max_steps_per_beat, starts, summaries, previous, counters, status, beats,
-                    change):
+                    max_steps_per_beat, starts, ends, summaries, previous, counters, status,
+                    beats, change):
     """Integrate every column of params[parameter, member] (see simulate_member), member m
     from the state starts[m] (NaN first entry: the paper's start).
 
-    Outputs, one row per member: summaries and previous (N_SUMMARIES), counters (N_COUNTERS),
-    status, beats, change."""
+    Outputs, one row per member: ends (the state at the end of the last beat run),
+    summaries and previous (N_SUMMARIES), counters (N_COUNTERS), status, beats, change."""
     n_members = params.shape[1]
     for m in prange(n_members):
         p = np.ascontiguousarray(params[:, m])
@@ -31,7 +31,8 @@ def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_d
         st, nb, ch = simulate_member(
             p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order, rtol,
             atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat,
-            starts[m], summaries[m], previous[m], counters[m], False, wave, wave_count)
+            starts[m], ends[m], summaries[m], previous[m], counters[m], False, wave,
+            wave_count)
         status[m] = st
         beats[m] = nb
         change[m] = ch
@@ -40,6 +41,7 @@ def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_d
 def allocate_outputs(n_members):
     """Output arrays for simulate_cohort."""
     return dict(
+        ends=np.full((n_members, L.N_STATES), np.nan),
         summaries=np.full((n_members, N_SUMMARIES), np.nan),
         previous=np.full((n_members, N_SUMMARIES), np.nan),
         counters=np.zeros((n_members, N_COUNTERS), dtype=np.int64),

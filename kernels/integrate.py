@@ -38,8 +38,9 @@ N_COUNTERS = 4
 N_WAVE_COLUMNS = 1 + L.N_STATES + L.N_VALVES
 # the states that the chamber pressures, gradients and tracked extrema depend on
 PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_PAT)
-EXTRAPOLATION_ALIGNMENT = 0.9
-EXTRAPOLATION_MAX_RATIO = 0.9
+EXTRAPOLATION_MODES = 2  # slow modes of the beat map that the jump to the cycle removes
+EXTRAPOLATION_MAX_RESIDUAL = 0.5
+EXTRAPOLATION_MAX_JUMP = 20.0
 INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
 MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
 
@@ -80,45 +81,103 @@ def beat_breakpoints(p, c):
 
 @hot_kernel
 def record_beat_start(y, history, n_history):
-    """Keep the circulation states at the last three beat starts; returns how many are kept."""
-    if n_history == 3:
-        for r in range(2):
+    """Keep the circulation states at the last history.shape[0] beat starts; returns how many
+    are kept."""
+    n_rows = history.shape[0]
+    if n_history == n_rows:
+        for r in range(n_rows - 1):
             for j in range(L.N_CIRCULATION_STATES):
                 history[r, j] = history[r + 1, j]
-        n_history = 2
+        n_history = n_rows - 1
     for j in range(L.N_CIRCULATION_STATES):
         history[n_history, j] = y[j]
     return n_history + 1
 
 
 @hot_kernel
-def extrapolate_to_cycle(history, y):
-    """Jump the beat-start state towards the limit cycle, where three beat starts show one slow
-    mode: vector Aitken extrapolation s2 + rho / (1 - rho) (s2 - s1), rho the ratio of the
-    successive differences of the circulation states (in their own units: mL, mmHg, mL/s, so
-    the large venous volumes and pressures that carry the slow mode weigh most), applied when
-    the differences are aligned (cosine above EXTRAPOLATION_ALIGNMENT) and rho is in
-    (0, EXTRAPOLATION_MAX_RATIO). A combination of beat starts has their blood volume, so the
-    jump keeps it. Measured on 200 severe M3 members: 12.0 beats to steady state without it,
-    9.7 with it (scaling the states by the error norm's weights instead: 11.7)."""
-    d11 = 0.0
-    d12 = 0.0
-    d22 = 0.0
-    for j in range(L.N_CIRCULATION_STATES):
-        a = history[1, j] - history[0, j]
-        b = history[2, j] - history[1, j]
-        d11 += a * a
-        d12 += a * b
-        d22 += b * b
-    if d11 == 0.0 or d22 == 0.0:
+def solve_small(gram, rhs, n):
+    """Solve gram[:n, :n] x = rhs[:n] in place (Gaussian elimination with partial pivoting,
+    n <= EXTRAPOLATION_MODES); returns False when the matrix is singular to working precision."""
+    for col in range(n):
+        pivot = col
+        for r in range(col + 1, n):
+            if abs(gram[r, col]) > abs(gram[pivot, col]):
+                pivot = r
+        if not abs(gram[pivot, col]) > 1e-14 * abs(gram[0, 0]):
+            return False
+        if pivot != col:
+            for j in range(n):
+                gram[col, j], gram[pivot, j] = gram[pivot, j], gram[col, j]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        for r in range(col + 1, n):
+            f = gram[r, col] / gram[col, col]
+            for j in range(col, n):
+                gram[r, j] -= f * gram[col, j]
+            rhs[r] -= f * rhs[col]
+    for col in range(n - 1, -1, -1):
+        s = rhs[col]
+        for j in range(col + 1, n):
+            s -= gram[col, j] * rhs[j]
+        rhs[col] = s / gram[col, col]
+    return True
+
+
+@hot_kernel
+def extrapolate_to_cycle(history, gram, coefficients, y):
+    """Jump the beat-start state to the limit cycle by minimal polynomial extrapolation (MPE;
+    Cabay & Jackson 1976, Sidi 2017) over the last m + 2 = history.shape[0] beat starts s_0..s_m+1.
+
+    Near the cycle the beat map is linear, s_k+1 - s* = M (s_k - s*); its slow eigenvalues
+    (on the severe M3 nominal patient a complex pair of modulus 0.57, then 0.15) set how many
+    beats the start needs. With differences u_j = s_j+1 - s_j, the coefficients c (c_m = 1)
+    minimising |sum_j c_j u_j| annihilate the m slowest modes, and s* = sum_j g_j s_j+1 with
+    g = c / sum(c). The differences are in the states' own units (mL, mmHg, mL/s), so the
+    large venous volumes and pressures that carry the slow modes weigh most. The weights sum
+    to one, so the jump keeps the blood volume. The jump is taken only where the fit explains
+    the differences (residual below EXTRAPOLATION_MAX_RESIDUAL of |u_m|) and moves the state by
+    at most EXTRAPOLATION_MAX_JUMP |u_m|; returns whether it was taken."""
+    m = history.shape[0] - 2
+    n = L.N_CIRCULATION_STATES
+    for i in range(m + 1):
+        for j in range(i, m + 1):
+            s = 0.0
+            for q in range(n):
+                s += (history[i + 1, q] - history[i, q]) * (history[j + 1, q] - history[j, q])
+            gram[i, j] = s
+            gram[j, i] = s
+    last = gram[m, m]
+    if not last > 0.0:
         return False
-    rho = d12 / d11
-    if not (0.0 < rho < EXTRAPOLATION_MAX_RATIO) or d12 < EXTRAPOLATION_ALIGNMENT * math.sqrt(
-            d11 * d22):
+    for i in range(m):
+        coefficients[i] = -gram[i, m]
+    if not solve_small(gram, coefficients, m):
         return False
-    factor = rho / (1.0 - rho)
-    for j in range(L.N_CIRCULATION_STATES):
-        y[j] = history[2, j] + factor * (history[2, j] - history[1, j])
+    coefficients[m] = 1.0
+    total = 0.0
+    for i in range(m + 1):
+        total += coefficients[i]
+    if not abs(total) > 1e-12:
+        return False
+    # the fit's residual |sum_j c_j u_j|^2 and the jump from the last start, both against |u_m|
+    residual = 0.0
+    jump = 0.0
+    for q in range(n):
+        r = 0.0
+        target = 0.0
+        for i in range(m + 1):
+            r += coefficients[i] * (history[i + 1, q] - history[i, q])
+            target += coefficients[i] * history[i + 1, q]
+        residual += r * r
+        d = target / total - history[m + 1, q]
+        jump += d * d
+    if not (residual <= EXTRAPOLATION_MAX_RESIDUAL ** 2 * last
+            and jump <= EXTRAPOLATION_MAX_JUMP ** 2 * last):
+        return False
+    for q in range(n):
+        target = 0.0
+        for i in range(m + 1):
+            target += coefficients[i] * history[i + 1, q]
+        y[q] = target / total
     return True
 
 
@@ -266,16 +325,17 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
 @njit(cache=True)
 def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
                     rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-                    max_steps_per_beat, y_start, summary_out, previous_out, counters_out,
-                    record, wave, wave_count):
+                    max_steps_per_beat, y_start, y_end_out, summary_out, previous_out,
+                    counters_out, record, wave, wave_count):
     """Simulate one member to the end of its last beat.
 
     y_start is the state at the start of the first beat; NaN in its first entry means the
     paper's start (initial_state).
     Runs at least n_beats_min and at most n_beats_max beats, stopping early once the largest
     beat-to-beat relative change of the summary is at most steady_tol (steady_tol <= 0: run
-    exactly n_beats_max). Fills summary_out (last beat), previous_out (the beat before) and
-    counters_out; with record, wave holds the last beat's accepted points.
+    exactly n_beats_max). Fills y_end_out (the state at the end of the last beat run),
+    summary_out (last beat), previous_out (the beat before) and counters_out; with record,
+    wave holds the last beat's accepted points.
     Returns (status, beats run, last beat-to-beat change)."""
     n_stages = tab_c.shape[0]
     adaptive = error_order > 0
@@ -301,7 +361,9 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     acc = np.empty(N_ACCUMULATORS)
     trail = np.empty((3, TRAIL_COLUMNS))
     current = np.full(N_SUMMARIES, math.nan)
-    history = np.empty((3, L.N_CIRCULATION_STATES))
+    history = np.empty((EXTRAPOLATION_MODES + 2, L.N_CIRCULATION_STATES))
+    gram = np.empty((EXTRAPOLATION_MODES + 1, EXTRAPOLATION_MODES + 1))
+    coefficients = np.empty(EXTRAPOLATION_MODES + 1)
     n_history = 0
     for i in range(N_SUMMARIES):
         summary_out[i] = math.nan
@@ -333,13 +395,14 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     converged = False
 
     for beat in range(n_beats_max):
-        if steady_tol > 0.0:
+        if steady_tol > 0.0 and beat > 0:
             n_history = record_beat_start(y, history, n_history)
-            if n_history == 3 and extrapolate_to_cycle(history, y):
+            if n_history == history.shape[0] and extrapolate_to_cycle(history, gram,
+                                                                      coefficients, y):
                 # the last beat's summary is stale now: two more beats before a verdict
                 for i in range(N_SUMMARIES):
                     current[i] = math.nan
-                n_history = record_beat_start(y, history, 0)
+                n_history = 0
                 evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
                 counters_out[C_RHS_EVALUATIONS] += 1
         beat_reset(acc, ar_open)
@@ -365,6 +428,8 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                 converged = True
                 break
 
+    for j in range(L.N_STATES):
+        y_end_out[j] = y[j]
     if status != L.STATUS_OK:
         return status, beats_run, change
     for i in range(N_SUMMARIES):

@@ -30,8 +30,12 @@ STEADY_TOL = 1e-3
 MAX_BEATS = 30
 MIN_BEATS = 2
 CHUNK_SIZE = 250
-START_STRATEGIES = ("limit-cycle", "paper")
+START_STRATEGIES = ("fitted", "limit-cycle", "paper")
 NOMINAL_BEATS = 40   # beats for the nominal patient's limit cycle (the start of every member)
+PILOTS_PER_GROUP = 64      # members of a group whose limit cycles the fitted start learns from
+MIN_PILOTS = 16            # below this (groups under 4 x 16 members) the fitted start falls back
+PILOT_TOL_FACTOR = 0.1     # pilots run to a tenth of the cohort's steady tolerance
+PILOT_RIDGE = 1.0          # ridge penalty on the standardised features
 COMPLIANCES = (("p_as", layout.C_AS), ("p_sat", layout.C_SAT), ("p_svn", layout.C_SVN),
                ("p_ps", layout.C_PS), ("p_pat", layout.C_PAT), ("p_pvn", layout.C_PVN))
 
@@ -50,7 +54,7 @@ class CohortRequest:
     steady_tol: float = STEADY_TOL
     min_beats: int = MIN_BEATS
     max_beats: int = MAX_BEATS
-    start: str = "limit-cycle"
+    start: str = "fitted"
     chunk_size: int = CHUNK_SIZE
     areas: tuple[float, ...] | None = None  # a sweep: the same members at each opening area
 
@@ -226,11 +230,16 @@ def nominal_limit_cycle(request: CohortRequest, group: str) -> np.ndarray:
 
 
 def rescaled_starts(nominal: np.ndarray, params: np.ndarray) -> np.ndarray:
-    """The nominal limit-cycle state for every member, volumes, pressures and flows scaled so
-    that each member's circulating volume is the one its definition gives (start_volume);
-    leaflet angles kept, clipped to the member's stops."""
-    n = params.shape[1]
-    states = np.tile(nominal, (n, 1))
+    """The nominal limit-cycle state for every member, conformed to it (conform_starts)."""
+    return conform_starts(np.tile(nominal, (params.shape[1], 1)), params)
+
+
+def conform_starts(states: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """Start states made valid for their members: volumes, pressures and flows scaled so that
+    each member's circulating volume is the one its definition gives (start_volume, the
+    invariant that decides which limit cycle a closed loop reaches); leaflet angles clipped to
+    the member's stops."""
+    states = np.array(states, dtype=np.float64)
     scale = start_volume(params) / circulating_volume(states, params)
     states[:, :layout.N_CIRCULATION_STATES] *= scale[:, None]
     for v in range(layout.N_VALVES):
@@ -239,6 +248,64 @@ def rescaled_starts(nominal: np.ndarray, params: np.ndarray) -> np.ndarray:
         high = np.radians(params[layout.THETA_MAX_AO + v])
         states[:, theta] = np.clip(states[:, theta], low, high)
     return states
+
+
+def pilot_count(n: int) -> int:
+    """Pilots for a group of n members: PILOTS_PER_GROUP, at most a quarter of the group (the
+    pilots cost about as many beats as they save a quarter of the group)."""
+    return min(PILOTS_PER_GROUP, n // 4)
+
+
+def start_features(params: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The fit's features, [member, feature]: each varying parameter, by its log where it is
+    positive for every member (sizes, resistances, elastances act multiplicatively)."""
+    values = params[rows].T
+    positive = (values > 0).all(axis=0)
+    values[:, positive] = np.log(values[:, positive])
+    return values
+
+
+def fitted_starts(request: CohortRequest, params: np.ndarray,
+                  nominal_starts: np.ndarray) -> np.ndarray:
+    """Starts predicted from the group's own pilots: the first pilot_count(n) members run from
+    the nominal start to a tenth of the steady tolerance; a ridge regression of their end
+    states on the log of the parameters that vary in the group predicts every member's
+    limit-cycle state, conformed to it (conform_starts).
+
+    Why: a member converges at the rate of the beat map's slowest modes (a pair of modulus
+    0.57 per beat on the severe nominal patient), so beats needed grow with the log of the
+    start's distance; the nominal start is 5 to 25% off a member's cycle, the fitted one 1 to
+    5% (benchmarks/bench_cohort.py measures the beats). The pilots' rows are not reused: every
+    member, pilot or not, runs from its fitted start, so a row does not depend on whether it
+    was a pilot. Falls back to nominal_starts for groups too small to have MIN_PILOTS pilots,
+    or where fewer than MIN_PILOTS pilots converged."""
+    n = params.shape[1]
+    k = pilot_count(n)
+    if k < MIN_PILOTS:
+        return nominal_starts
+    pilots = run_cohort(params[:, :k], request.valve_code, request.settings, request.min_beats,
+                        request.max_beats, request.steady_tol * PILOT_TOL_FACTOR,
+                        nominal_starts[:k])
+    usable = np.flatnonzero(np.isin(pilots["status"], (layout.STATUS_OK,
+                                                       layout.STATUS_NOT_CONVERGED)))
+    if usable.size < MIN_PILOTS:
+        return nominal_starts
+    spread = params.std(axis=1)
+    varying = np.flatnonzero(spread > 1e-12 * np.abs(params).mean(axis=1))
+    features = start_features(params, varying)
+    mean = features[usable].mean(axis=0)
+    sd = features[usable].std(axis=0)
+    sd[sd == 0] = 1.0
+    design = np.column_stack([np.ones(n), (features - mean) / sd])
+    fit_rows = design[usable]
+    penalty = PILOT_RIDGE * np.eye(design.shape[1])
+    penalty[0, 0] = 0.0  # the intercept is not shrunk
+    coefficients = np.linalg.solve(fit_rows.T @ fit_rows + penalty,
+                                   fit_rows.T @ pilots["ends"][usable])
+    predicted = conform_starts(design @ coefficients, params)
+    bad = ~np.isfinite(predicted).all(axis=1)
+    predicted[bad] = nominal_starts[bad]
+    return predicted
 
 
 def build_members(request: CohortRequest) -> Members:
@@ -271,6 +338,8 @@ def build_members(request: CohortRequest) -> Members:
             columns = slice(g * request.n, (g + 1) * request.n)
             starts[columns] = rescaled_starts(nominal_limit_cycle(request, name),
                                               params[:, columns])
+            if request.start == "fitted":
+                starts[columns] = fitted_starts(request, params[:, columns], starts[columns])
     return Members(params, starts, group.astype(str), male, np.arange(total, dtype=np.int64))
 
 

@@ -76,7 +76,8 @@ def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
     out = allocate_outputs(n)
     simulate_cohort(params, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
                     settings.fixed_step, beats_min, beats_max, steady_tol,
-                    settings.max_steps_per_beat, starts, out["summaries"], out["previous"],
+                    settings.max_steps_per_beat, starts, out["ends"], out["summaries"],
+                    out["previous"],
                     out["counters"], out["status"], out["beats"], out["change"])
     return out
 
@@ -93,13 +94,15 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
     wave = np.empty((max_rows, N_WAVE_COLUMNS))
     wave_count = np.zeros(1, dtype=np.int64)
     y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
+    y_end = np.empty(layout.N_STATES)
     status, n_beats, change = simulate_member(
         p, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
         settings.fixed_step, beats if beats_min is None else beats_min, beats, steady_tol,
-        settings.max_steps_per_beat, y_start, summary, previous, counters, True, wave,
+        settings.max_steps_per_beat, y_start, y_end, summary, previous, counters, True, wave,
         wave_count)
     return dict(summaries=summary[None], previous=previous[None], counters=counters[None],
                 status=np.array([status]), beats=np.array([n_beats]), change=np.array([change]),
+                ends=y_end[None],
                 wave=wave[: wave_count[0]])
 
 

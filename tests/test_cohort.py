@@ -19,8 +19,10 @@ from cohorts.sampler import sample
 from cohorts.spec import load_spec, parse_spec
 from kernels import layout as L
 from popsim.cohort import (
-    CohortRequest, build_members, circulating_volume, run_chunk, start_volume,
+    MIN_PILOTS, CohortRequest, build_members, circulating_volume, pilot_count, run_chunk,
+    start_volume,
 )
+from popsim.engine import run_cohort
 from popsim.errors import InputError
 from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, default_vector
 from popsim.results import chunk_table
@@ -195,6 +197,55 @@ def test_limit_cycle_start_needs_fewer_beats_than_the_papers():
         request = CohortRequest(n=12, grade="severe", seed=9, valve="M2", start=start)
         beats[start] = run_chunk(request, build_members(request), 0, 12)["beats"].mean()
     assert beats["limit-cycle"] < beats["paper"]
+
+
+@pytest.fixture(scope="module")
+def fitted_and_nominal():
+    """The same 96 severe M3 members (24 pilots) from the fitted and the limit-cycle start."""
+    out = {}
+    for start in ("fitted", "limit-cycle"):
+        request = CohortRequest(n=96, grade="severe", seed=4, valve="M3", start=start)
+        members = build_members(request)
+        out[start] = (request, members, run_chunk(request, members, 0, request.size))
+    return out
+
+
+def test_fitted_start_is_nearer_each_members_limit_cycle(fitted_and_nominal):
+    request, members, _ = fitted_and_nominal["limit-cycle"]
+    cycle = run_cohort(members.params, request.valve_code, request.settings, 40, 40, 1e-9,
+                       members.starts)["ends"][:, :L.N_CIRCULATION_STATES]
+    scale = np.abs(cycle).mean(axis=0)
+    distance = {start: np.abs(fitted_and_nominal[start][1].starts[:, :L.N_CIRCULATION_STATES]
+                              - cycle) / scale
+                for start in fitted_and_nominal}
+    # the fitted start is nearer for most members and, over the cohort, several times nearer
+    assert np.mean(distance["fitted"].max(axis=1) < distance["limit-cycle"].max(axis=1)) > 0.8
+    assert np.median(distance["fitted"]) < 0.5 * np.median(distance["limit-cycle"])
+
+
+def test_fitted_start_keeps_blood_volume_and_stops_and_saves_beats(fitted_and_nominal):
+    request, members, rows = fitted_and_nominal["fitted"]
+    np.testing.assert_allclose(circulating_volume(members.starts, members.params),
+                               start_volume(members.params), rtol=1e-12)
+    for v in range(L.N_VALVES):
+        theta = members.starts[:, L.THETA_AO + 2 * v]
+        assert np.all(theta >= np.radians(members.params[L.THETA_MIN_AO + v]))
+        assert np.all(theta <= np.radians(members.params[L.THETA_MAX_AO + v]))
+    nominal_rows = fitted_and_nominal["limit-cycle"][2]
+    assert np.all(rows["status"] == L.STATUS_OK)
+    assert rows["beats"].mean() < nominal_rows["beats"].mean() - 1.0
+    # both converge to the same cycle: summaries agree to the steady tolerance's order
+    rel = np.abs(rows["summaries"] - nominal_rows["summaries"]) / np.abs(nominal_rows["summaries"])
+    assert np.nanmedian(rel) < request.steady_tol
+
+
+def test_fitted_start_falls_back_to_the_nominal_cycle_for_small_groups():
+    n = 4 * MIN_PILOTS - 1
+    assert pilot_count(n) < MIN_PILOTS
+    starts = {start: build_members(CohortRequest(n=n, grade="severe", seed=2, valve="M2",
+                                                 start=start)).starts
+              for start in ("fitted", "limit-cycle")}
+    np.testing.assert_array_equal(starts["fitted"], starts["limit-cycle"])
 
 
 BAD_SPECS = {
