@@ -288,3 +288,22 @@ def test_bad_spec_file_through_the_command_line(tmp_path):
     run = popsim("cohort", "--spec", str(spec), "--n", "5", "--quiet", cwd=tmp_path)
     assert run.returncode == 2 and "parameters.d_base_ao.low" in run.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+def test_fitted_starts_do_not_depend_on_threads():
+    """The pilots run in the prange driver: their end states, and so every fitted start, are
+    the same bit for bit on one thread and on all."""
+    request = CohortRequest(n=4 * MIN_PILOTS, grade="moderate", seed=6, valve="M1")
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = build_members(request).starts
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = build_members(request).starts
+    finally:
+        numba.set_num_threads(before)
+    assert pilot_count(request.n) == MIN_PILOTS
+    np.testing.assert_array_equal(one, many)
+    limit_cycle = build_members(CohortRequest(n=request.n, grade="moderate", seed=6,
+                                              valve="M1", start="limit-cycle")).starts
+    assert not np.array_equal(one, limit_cycle)  # the fitted path ran
