@@ -177,7 +177,7 @@ def cohort(
                                "steady-state tolerance."),
     atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5 (> 0)."),
     start: str = typer.Option("fitted", help="fitted (each member's limit cycle predicted from "
-                              "64 pilot members of its group), limit-cycle (the nominal "
+                              "256 pilot members of its group), limit-cycle (the nominal "
                               "patient's periodic state, rescaled to each member's blood "
                               "volume) or paper (the paper's start)."),
     chunk_size: int = typer.Option(250, help="Members per kernel call and per row group; with "

@@ -76,7 +76,9 @@ def main() -> None:
         "kernel_1_thread_s": t1, "kernel_2_threads_s": t2,
         "parallel_efficiency": t1 / (2 * t2),
         "members_per_s_2_threads": args.n / t2,
-        "end_to_end_s": whole, "projected_10000_s": whole * 10_000 / args.n,
+        "end_to_end_s": whole,
+        # the pilots (at most 256 per group) do not grow with n: counted once
+        "projected_10000_s": build_s + (whole - build_s) * 10_000 / args.n,
         "build_members_s": build_s,
         "beats_mean_fitted_start": float(out["beats"].mean()),
         "beats_mean_first_400": {"fitted": fitted_same, **other_beats},
@@ -88,7 +90,7 @@ def main() -> None:
     print(f"kernel, 1 thread: {t1:.1f} s; 2 threads: {t2:.1f} s; parallel efficiency "
           f"{report['parallel_efficiency']:.0%}; {report['members_per_s_2_threads']:.0f} members/s")
     print(f"popsim cohort end to end (cached kernels): {whole:.1f} s, "
-          f"projected {report['projected_10000_s']:.0f} s for 10,000 members")
+          f"projected {report['projected_10000_s']:.0f} s for 10,000 members (the pilots once)")
     print(f"beats to steady state (0.1%): {report['beats_mean_fitted_start']:.2f} from the fitted "
           f"start (the default); over the first 400 members {fitted_same:.2f} fitted, "
           f"{other_beats['limit-cycle']:.2f} limit-cycle, {other_beats['paper']:.2f} paper; "

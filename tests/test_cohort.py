@@ -19,8 +19,8 @@ from cohorts.sampler import sample
 from cohorts.spec import load_spec, parse_spec
 from kernels import layout as L
 from popsim.cohort import (
-    MIN_PILOTS, CohortRequest, build_members, circulating_volume, pilot_count, run_chunk,
-    start_volume,
+    MIN_PILOTS, QUADRATIC_MIN_PILOTS, CohortRequest, build_members, circulating_volume,
+    design_matrix, pilot_count, run_chunk, start_volume,
 )
 from popsim.engine import run_cohort
 from popsim.errors import InputError
@@ -307,3 +307,28 @@ def test_fitted_starts_do_not_depend_on_threads():
     limit_cycle = build_members(CohortRequest(n=request.n, grade="moderate", seed=6,
                                               valve="M1", start="limit-cycle")).starts
     assert not np.array_equal(one, limit_cycle)  # the fitted path ran
+
+
+def test_design_matrix_fits_a_quadratic_exactly():
+    rng = np.random.default_rng(8)
+    z = rng.normal(size=(200, 4))
+    truth = 1.0 + z @ [0.5, -1.0, 2.0, 0.0] + 0.3 * z[:, 0] * z[:, 2] - 0.7 * z[:, 3] ** 2
+    design = design_matrix(z, quadratic=True)
+    assert design.shape == (200, 1 + 4 + 4 * 5 // 2)
+    coefficients = np.linalg.lstsq(design, truth, rcond=None)[0]
+    np.testing.assert_allclose(design @ coefficients, truth, atol=1e-10)
+    linear = design_matrix(z, quadratic=False)
+    assert linear.shape == (200, 5)
+    assert np.abs(linear @ np.linalg.lstsq(linear, truth, rcond=None)[0] - truth).max() > 0.1
+
+
+def test_quadratic_fitted_start_saves_beats_on_a_large_group():
+    n = 4 * QUADRATIC_MIN_PILOTS
+    beats = {}
+    for start in ("fitted", "limit-cycle"):
+        request = CohortRequest(n=n, grade="severe", seed=3, valve="M1", start=start)
+        rows = run_chunk(request, build_members(request), 0, n)
+        assert np.all(rows["status"] == L.STATUS_OK)
+        beats[start] = rows["beats"].mean()
+    assert pilot_count(n) >= QUADRATIC_MIN_PILOTS
+    assert beats["fitted"] < beats["limit-cycle"] - 2.0
