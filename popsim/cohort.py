@@ -35,7 +35,6 @@ NOMINAL_BEATS = 40   # beats for the nominal patient's limit cycle (the start of
 PILOTS_PER_GROUP = 256     # members of a group whose limit cycles the fitted start learns from
 MIN_PILOTS = 16            # below this (groups under 4 x 16 members) the fitted start falls back
 QUADRATIC_MIN_PILOTS = 128  # from this many pilots on the fit is quadratic, below it linear
-PILOT_TOL_FACTOR = 0.1     # pilots run to a tenth of the cohort's steady tolerance
 PILOT_RIDGE = 1.0          # ridge penalty on the standardised features
 COMPLIANCES = (("p_as", layout.C_AS), ("p_sat", layout.C_SAT), ("p_svn", layout.C_SVN),
                ("p_ps", layout.C_PS), ("p_pat", layout.C_PAT), ("p_pvn", layout.C_PVN))
@@ -282,7 +281,7 @@ def design_matrix(z: np.ndarray, quadratic: bool) -> np.ndarray:
 def fitted_starts(request: CohortRequest, params: np.ndarray,
                   nominal_starts: np.ndarray) -> np.ndarray:
     """Starts predicted from the group's own pilots: the first pilot_count(n) members run from
-    the nominal start to a tenth of the steady tolerance; a ridge regression of their end
+    the nominal start to the cohort's steady tolerance; a ridge regression of their end
     states on the log of the parameters that vary in the group (quadratic from
     QUADRATIC_MIN_PILOTS pilots on, design_matrix) predicts every member's limit-cycle state,
     conformed to it (conform_starts).
@@ -292,17 +291,18 @@ def fitted_starts(request: CohortRequest, params: np.ndarray,
     start's distance. On severe M3 members the nominal start's median error is 7-26% per
     state, the linear fit's (64 pilots) 0.5-8%, the quadratic fit's (256 pilots) 0.1-0.6% for
     volumes and pressures, up to 2.7% for the aortic sinus flow (benchmarks/bench_cohort.py
-    measures the beats). The pilots' rows are not reused: every
-    member, pilot or not, runs from its fitted start, so a row does not depend on whether it
-    was a pilot. Falls back to nominal_starts for groups too small to have MIN_PILOTS pilots,
+    measures the beats). Pilots run to a tenth of the steady tolerance instead took 1.9x the
+    time (15 beats against 9) for the same beats afterwards (5.05 on 1,200 severe M3
+    members); 512 pilots instead of 256 saved 1.4% of the beats for 2.5 s more. The pilots'
+    rows are not reused: every member, pilot or not, runs from its fitted start, so a row does
+    not depend on whether it was a pilot. Falls back to nominal_starts for groups too small to have MIN_PILOTS pilots,
     or where fewer than MIN_PILOTS pilots converged."""
     n = params.shape[1]
     k = pilot_count(n)
     if k < MIN_PILOTS:
         return nominal_starts
     pilots = run_cohort(params[:, :k], request.valve_code, request.settings, request.min_beats,
-                        request.max_beats, request.steady_tol * PILOT_TOL_FACTOR,
-                        nominal_starts[:k])
+                        request.max_beats, request.steady_tol, nominal_starts[:k])
     usable = np.flatnonzero(np.isin(pilots["status"], (layout.STATUS_OK,
                                                        layout.STATUS_NOT_CONVERGED)))
     if usable.size < MIN_PILOTS:
