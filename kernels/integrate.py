@@ -41,6 +41,12 @@ PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_
 EXTRAPOLATION_MODES = 2  # slow modes of the beat map that the jump to the cycle removes
 EXTRAPOLATION_MAX_RESIDUAL = 0.5
 EXTRAPOLATION_MAX_JUMP = 20.0
+# Jump only while the last beat-to-beat change exceeds this many steady_tol: a jump costs two
+# beats before the next verdict, and from a change of 2 tol the slow modes (0.57 to 0.7 per
+# beat) get below tol in about two beats anyway. Mean beats on 1,200 severe M3 / M2 members
+# from the fitted start: 5.05 / 4.72 always jumping; 4.80 / 4.49 at 2; 4.81 / 4.50 at 3;
+# 4.88 / 4.55 at 6; 4.91 / 4.53 at 10.
+EXTRAPOLATION_MIN_CHANGE = 2.0
 INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
 MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
 
@@ -397,8 +403,8 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     for beat in range(n_beats_max):
         if steady_tol > 0.0 and beat > 0:
             n_history = record_beat_start(y, history, n_history)
-            if n_history == history.shape[0] and extrapolate_to_cycle(history, gram,
-                                                                      coefficients, y):
+            if n_history == history.shape[0] and change > EXTRAPOLATION_MIN_CHANGE * steady_tol \
+                    and extrapolate_to_cycle(history, gram, coefficients, y):
                 # the last beat's summary is stale now: two more beats before a verdict
                 for i in range(N_SUMMARIES):
                     current[i] = math.nan
