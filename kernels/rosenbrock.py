@@ -258,7 +258,7 @@ def rosenbrock_beats(p, n_beats, tab_a, tab_gamma_lower, gamma, tab_b, tab_b_emb
                 h_try = t_break - t
                 lands = True
             rosenbrock_step(t, y, h_try, f0, aux0, tab_a, tab_c, tab_gamma_lower, gamma,
-                            tab_b, tab_b_embedded, p, c, held, cache, g, k, stage_y, f_new,
+                            tab_b, tab_b_embedded, p, c, held, cache, g, k, stage_y, stage_f,
                             aux, work, dp, u, y_new, err)
             counters[2] += n_stages - 1
             t_new = t_break if lands else t + h_try

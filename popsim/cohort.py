@@ -325,6 +325,17 @@ def fitted_starts(request: CohortRequest, params: np.ndarray,
     return predicted
 
 
+def group_starts(request: CohortRequest, group: str, params: np.ndarray) -> np.ndarray:
+    """Start states [member, state] of one group's members by request.start: NaN rows (the
+    paper's start), the nominal limit cycle rescaled to each member, or the fitted start."""
+    if request.start == "paper":
+        return np.full((params.shape[1], layout.N_STATES), np.nan)
+    starts = rescaled_starts(nominal_limit_cycle(request, group), params)
+    if request.start == "fitted":
+        starts = fitted_starts(request, params, starts)
+    return starts
+
+
 def build_members(request: CohortRequest) -> Members:
     """All members, sampled up front from one generator seeded with the request's seed (so the
     rows do not depend on chunking or threads)."""
@@ -347,16 +358,10 @@ def build_members(request: CohortRequest) -> Members:
         set_opening(params, name, rng, columns)
         group[columns] = name
     check_members(params)
-    if request.start == "paper":
-        starts = np.full((total, layout.N_STATES), np.nan)
-    else:
-        starts = np.empty((total, layout.N_STATES))
-        for g, name in enumerate(groups):
-            columns = slice(g * request.n, (g + 1) * request.n)
-            starts[columns] = rescaled_starts(nominal_limit_cycle(request, name),
-                                              params[:, columns])
-            if request.start == "fitted":
-                starts[columns] = fitted_starts(request, params[:, columns], starts[columns])
+    starts = np.empty((total, layout.N_STATES))
+    for g, name in enumerate(groups):
+        columns = slice(g * request.n, (g + 1) * request.n)
+        starts[columns] = group_starts(request, name, params[:, columns])
     return Members(params, starts, group.astype(str), male, np.arange(total, dtype=np.int64))
 
 

@@ -17,7 +17,7 @@ from SALib.sample import sobol as sobol_sample
 
 from cohorts.spec import CohortSpec
 from popsim.cohort import (
-    CohortRequest, Members, check_members, nominal_limit_cycle, rescaled_starts, run_chunk,
+    CohortRequest, Members, check_members, group_starts, run_chunk,
     set_opening,
 )
 from popsim.errors import InputError
@@ -101,7 +101,7 @@ def cohort_evaluator(request: CohortRequest, problem: dict,
             params[PARAMETER_INDEX[name]] = ratio * params[PARAMETER_INDEX[base]]
         set_opening(params, group, None, slice(None))
         check_members(params)
-        starts = rescaled_starts(nominal_limit_cycle(request, group), params)
+        starts = group_starts(request, group, params)
         members = Members(params, starts, np.full(n, group), np.zeros(n, bool),
                           np.arange(n, dtype=np.int64))
         results = run_chunk(request, members, 0, n)
