@@ -69,6 +69,16 @@ def initial_state(p, c, y):
     y[L.THETA_TI] = c[L.STOP_CLOSED_TI]
 
 
+@hot_kernel
+def start_state(p, c, y_start, y):
+    """y = y_start, or the paper's start (initial_state) where its first entry is NaN."""
+    if math.isnan(y_start[0]):
+        initial_state(p, c, y)
+    else:
+        for j in range(L.N_STATES):
+            y[j] = y_start[j]
+
+
 @njit(cache=True)
 def beat_breakpoints(p, c):
     """Sorted times in (0, T] where a step must end: activation kinks and the beat end."""
@@ -141,7 +151,9 @@ def extrapolate_to_cycle(history, gram, coefficients, y):
     large venous volumes and pressures that carry the slow modes weigh most. The weights sum
     to one, so the jump keeps the blood volume. The jump is taken only where the fit explains
     the differences (residual below EXTRAPOLATION_MAX_RESIDUAL of |u_m|) and moves the state by
-    at most EXTRAPOLATION_MAX_JUMP |u_m|; returns whether it was taken."""
+    at most EXTRAPOLATION_MAX_JUMP |u_m|; returns whether it was taken. y's circulation
+    states must hold the last start, s_m+1 (they are written in place and restored on a
+    refusal)."""
     m = history.shape[0] - 2
     n = L.N_CIRCULATION_STATES
     for i in range(m + 1):
@@ -174,16 +186,14 @@ def extrapolate_to_cycle(history, gram, coefficients, y):
             r += coefficients[i] * (history[i + 1, q] - history[i, q])
             target += coefficients[i] * history[i + 1, q]
         residual += r * r
-        d = target / total - history[m + 1, q]
+        y[q] = target / total
+        d = y[q] - history[m + 1, q]
         jump += d * d
     if not (residual <= EXTRAPOLATION_MAX_RESIDUAL ** 2 * last
             and jump <= EXTRAPOLATION_MAX_JUMP ** 2 * last):
+        for q in range(n):
+            y[q] = history[m + 1, q]  # the last start, which y held
         return False
-    for q in range(n):
-        target = 0.0
-        for i in range(m + 1):
-            target += coefficients[i] * history[i + 1, q]
-        y[q] = target / total
     return True
 
 
@@ -382,11 +392,7 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     else:
         ar_open = area_ratio(c[L.STOP_OPEN_AO], c[L.AREA_RATIO_NORM])
 
-    if math.isnan(y_start[0]):
-        initial_state(p, c, y)
-    else:
-        for j in range(L.N_STATES):
-            y[j] = y_start[j]
+    start_state(p, c, y_start, y)
     for j in range(L.N_STATES):
         y_new[j] = y[j]  # rk_step leaves the states past n_active as they are
     evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)

@@ -24,10 +24,10 @@ from numba import njit
 from kernels import layout as L
 from kernels.constants import member_constants
 from kernels.heart import elastances
-from kernels.integrate import beat_breakpoints, initial_state
+from kernels.integrate import beat_breakpoints, start_state
 from kernels.jit import hot_kernel
 from kernels.rhs import rhs
-from kernels.stepper import MAX_SHRINK, all_finite, step_factor
+from kernels.stepper import MAX_SHRINK, all_finite, scaled_error_norm, step_factor
 
 
 class RosenbrockTableau(NamedTuple):
@@ -185,24 +185,8 @@ def rosenbrock_step(t, y, h, f0, aux0, tab_a, tab_c, tab_gamma_lower, gamma, tab
         err[j] = e
 
 
-@hot_kernel
-def rosenbrock_error_norm(y, y_new, err, rtol, atol, e_lv, dp_ao, e_rv, dp_po):
-    """The norm of kernels/stepper.error_norm on the increment form: RMS over the circulation
-    states and the two semilunar gradients."""
-    n = L.N_CIRCULATION_STATES
-    total = 0.0
-    for j in range(n):
-        r = err[j] / (atol + rtol * max(abs(y[j]), abs(y_new[j])))
-        total += r * r
-    r = (e_lv * err[L.V_LV] - err[L.P_AS]) / (atol + rtol * abs(dp_ao))
-    total += r * r
-    r = (e_rv * err[L.V_RV] - err[L.P_PS]) / (atol + rtol * abs(dp_po))
-    total += r * r
-    return math.sqrt(total / (n + 2))
-
-
 @njit(cache=True)
-def rosenbrock_beats(p, n_beats, tab_a, tab_gamma_lower, gamma, tab_b, tab_b_embedded,
+def rosenbrock_beats(p, n_beats, tab_a, tab_c, tab_gamma_lower, gamma, tab_b, tab_b_embedded,
                      error_order, rtol, atol, y_start, y_end, counters):
     """n_beats beats of valve model 1 from y_start (NaN first entry: the paper's start) with
     the Rosenbrock-W method; y_end receives the final state, counters (steps, rejected,
@@ -212,10 +196,6 @@ def rosenbrock_beats(p, n_beats, tab_a, tab_gamma_lower, gamma, tab_b, tab_b_emb
     breakpoints = beat_breakpoints(p, c)
     min_step = 1e-14 * p[L.HEART_PERIOD]
     n_stages = tab_a.shape[0]
-    tab_c = np.zeros(n_stages)
-    for i in range(n_stages):
-        for m in range(i):
-            tab_c[i] += tab_a[i, m]
     g = np.zeros(L.N_VALVES)
     y = np.empty(L.N_STATES)
     y_new = np.empty(L.N_STATES)
@@ -234,11 +214,7 @@ def rosenbrock_beats(p, n_beats, tab_a, tab_gamma_lower, gamma, tab_b, tab_b_emb
     cache = np.full((L.N_VALVES, L.N_CACHE), math.nan)
     cache[:, L.CACHE_X] = 0.0
     held = np.zeros(L.N_VALVES, dtype=np.int64)
-    if math.isnan(y_start[0]):
-        initial_state(p, c, y)
-    else:
-        for j in range(L.N_STATES):
-            y[j] = y_start[j]
+    start_state(p, c, y_start, y)
     for j in range(L.N_STATES):
         y_new[j] = y[j]
         stage_y[j] = y[j]
@@ -265,8 +241,8 @@ def rosenbrock_beats(p, n_beats, tab_a, tab_gamma_lower, gamma, tab_b, tab_b_emb
             rhs(t_new, y_new, f_new, aux_new, 0, p, c, held, L.M1, cache)
             counters[2] += 1
             e_la, e_lv, e_ra, e_rv = elastances(t_new, p, c)
-            norm = rosenbrock_error_norm(y, y_new, err, rtol, atol, e_lv,
-                                         aux_new[0, L.AUX_DP_AO], e_rv, aux_new[0, L.AUX_DP_PO])
+            norm = scaled_error_norm(err, y, y_new, rtol, atol, L.N_CIRCULATION_STATES, e_lv,
+                                     aux_new[0, L.AUX_DP_AO], e_rv, aux_new[0, L.AUX_DP_PO])
             if not (norm <= 1.0) or not all_finite(y_new):
                 counters[1] += 1
                 rejected_last = True
@@ -295,5 +271,5 @@ def rosenbrock_beats(p, n_beats, tab_a, tab_gamma_lower, gamma, tab_b, tab_b_emb
 
 
 def tableau_args(tableau: RosenbrockTableau = ROS34PW2):
-    return (tableau.a, tableau.gamma_lower, tableau.gamma, tableau.b, tableau.b_embedded,
-            tableau.error_order)
+    return (tableau.a, tableau.c, tableau.gamma_lower, tableau.gamma, tableau.b,
+            tableau.b_embedded, tableau.error_order)

@@ -57,13 +57,21 @@ def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv,
         if weight != 0.0:
             for j in range(n_active):
                 scratch[j] += weight * k[i, j]
+    return scaled_error_norm(scratch, y, y_new, rtol, atol, n_active, e_lv, dp_ao, e_rv,
+                             dp_po)
+
+
+@hot_kernel
+def scaled_error_norm(err, y, y_new, rtol, atol, n_active, e_lv, dp_ao, e_rv, dp_po):
+    """The norm of an error estimate err of the step y -> y_new (error_norm), shared by every
+    integrator: RMS over the active states and the two semilunar gradients."""
     total = 0.0
     for j in range(n_active):
-        r = scratch[j] / (atol + rtol * max(abs(y[j]), abs(y_new[j])))
+        r = err[j] / (atol + rtol * max(abs(y[j]), abs(y_new[j])))
         total += r * r
-    r = (e_lv * scratch[L.V_LV] - scratch[L.P_AS]) / (atol + rtol * abs(dp_ao))
+    r = (e_lv * err[L.V_LV] - err[L.P_AS]) / (atol + rtol * abs(dp_ao))
     total += r * r
-    r = (e_rv * scratch[L.V_RV] - scratch[L.P_PS]) / (atol + rtol * abs(dp_po))
+    r = (e_rv * err[L.V_RV] - err[L.P_PS]) / (atol + rtol * abs(dp_po))
     total += r * r
     return math.sqrt(total / (n_active + 2))
 
