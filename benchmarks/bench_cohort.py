@@ -3,7 +3,9 @@
     python benchmarks/bench_cohort.py [--n 2000] [--json out.json]
 
 Times popsim's kernel over the same sampled members with 1 and 2 threads (parallel efficiency
-= t1 / (2 t2)), the whole `popsim cohort` path (sampling, start states, kernel, Parquet) in a
+= t1 / (2 t2)) and, as the machine's own ceiling, two independent one-thread processes running
+the two halves of the members at the same moment (t1 / (t_a + t_b): nothing shared but the
+machine, so what a shared or hyper-threaded host takes off two busy cores), the whole `popsim cohort` path (sampling, start states, kernel, Parquet) in a
 fresh process, and compile time apart (a fresh process with an empty cache). It also counts
 the beats each member needs from each start strategy (fitted, the default; limit-cycle; the
 paper's), with the fitted start's pilot runs timed apart.
@@ -34,6 +36,35 @@ def kernel_seconds(request, members, threads: int) -> tuple[float, dict]:
     return time.perf_counter() - start, out
 
 
+PAIR_HALF = r"""
+import pathlib, sys, time
+import numba
+numba.set_num_threads(1)
+from popsim.cohort import CohortRequest, build_members, run_chunk
+n, half, barrier = int(sys.argv[1]), int(sys.argv[2]), pathlib.Path(sys.argv[3])
+request = CohortRequest(n=n, grade="severe", valve="M3", seed=0)
+members = build_members(request)
+run_chunk(request, members, 0, min(4, n))
+(barrier / f"ready{half}").touch()
+while len(list(barrier.glob("ready*"))) < 2:  # start both halves together
+    time.sleep(0.001)
+start = time.perf_counter()
+run_chunk(request, members, half * (n // 2), n // 2 if half == 0 else n)
+print(time.perf_counter() - start)
+"""
+
+
+def independent_pair_seconds(n: int) -> tuple[float, float]:
+    """Kernel seconds of each half of the members, run at once by two one-thread processes."""
+    with tempfile.TemporaryDirectory() as barrier:
+        procs = [subprocess.Popen([sys.executable, "-c", PAIR_HALF, str(n), str(half), barrier],
+                                  stdout=subprocess.PIPE, text=True) for half in (0, 1)]
+        outs = [proc.communicate()[0] for proc in procs]
+    if any(proc.returncode for proc in procs):
+        raise RuntimeError("an independent half failed")
+    return float(outs[0].split()[-1]), float(outs[1].split()[-1])
+
+
 def end_to_end(n: int, cache_dir: str | None) -> float:
     with tempfile.TemporaryDirectory() as work:
         env = dict(os.environ)
@@ -57,6 +88,7 @@ def main() -> None:
     t1, out = kernel_seconds(request, members, 1)
     t2, out2 = kernel_seconds(request, members, min(2, numba.config.NUMBA_NUM_THREADS))
     assert np.array_equal(out["summaries"], out2["summaries"], equal_nan=True)
+    pair = independent_pair_seconds(args.n)
     started = time.perf_counter()
     build_members(request)  # sampling, the nominal limit cycle and the fitted start's pilots
     build_s = time.perf_counter() - started
@@ -75,6 +107,8 @@ def main() -> None:
         "cpus": os.cpu_count(), "numba": numba.__version__,
         "kernel_1_thread_s": t1, "kernel_2_threads_s": t2,
         "parallel_efficiency": t1 / (2 * t2),
+        "independent_halves_s": list(pair),
+        "independent_pair_efficiency": t1 / sum(pair),
         "members_per_s_2_threads": args.n / t2,
         "end_to_end_s": whole,
         # the pilots (at most 256 per group) do not grow with n: counted once
@@ -89,6 +123,9 @@ def main() -> None:
     print(f"command: python benchmarks/bench_cohort.py --n {args.n}")
     print(f"kernel, 1 thread: {t1:.1f} s; 2 threads: {t2:.1f} s; parallel efficiency "
           f"{report['parallel_efficiency']:.0%}; {report['members_per_s_2_threads']:.0f} members/s")
+    print(f"the machine's ceiling: two independent 1-thread processes on the two halves at once "
+          f"took {pair[0]:.1f} s and {pair[1]:.1f} s, efficiency t1 / (t_a + t_b) "
+          f"{report['independent_pair_efficiency']:.0%}")
     print(f"popsim cohort end to end (cached kernels): {whole:.1f} s, "
           f"projected {report['projected_10000_s']:.0f} s for 10,000 members (the pilots once)")
     print(f"beats to steady state (0.1%): {report['beats_mean_fitted_start']:.2f} from the fitted "

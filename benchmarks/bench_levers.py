@@ -1,14 +1,15 @@
 """Each speed lever measured alone: popsim as it is against copies with one lever changed.
 
-    python benchmarks/bench_levers.py [--rounds 6] [--json out.json]
+    python benchmarks/bench_levers.py [--rounds 6] [--json out.json] [--only LEVER ...]
 
 Every variant is a copy of the kernels with one textual change (LEVERS below), compiled in its
 own Numba cache. Rounds run the variants one after the other, each in a fresh process timing
 M1, M2 and M3 (case 3, 10 beats from the paper's start, rtol 1e-5, one thread, 4 members per
 call); the median over rounds is reported as a ratio to popsim as it is, so the machine's
-noise falls on all variants alike. A ratio above 1 means the change is slower: a lever that
-popsim keeps shows above 1 when undone. The first round includes compiling every variant
-(about a minute each), outside the timings.
+noise falls on all variants alike, and so is the best call of each (noise only adds time).
+A ratio above 1 means the change is slower: a lever that popsim keeps shows above 1 when
+undone. The first round includes compiling every variant (about a minute each), outside the
+timings. M1 and M2 run no Colebrook solve: their rows for a Colebrook lever show the noise.
 """
 
 from __future__ import annotations
@@ -44,18 +45,36 @@ LEVERS = {
         [("kernels/jit.py", "hot_kernel = njit(cache=True, _nrt=False)",
           "hot_kernel = njit(cache=True, _nrt=False, "
           "fastmath={'nsz', 'arcp', 'contract', 'reassoc'})")]),
-    "Colebrook: no log after the last Newton step": (
-        "add: ln q updated by its Taylor series when the Newton step is below 1e-7 x",
+    "Colebrook: confirming iteration": (
+        "undo: Newton stops once a step is below 1e-7 x (a second, confirming iteration on "
+        "most warm calls) and takes ln q by its logarithm, instead of stopping below 3e-6 x "
+        "with ln q by its series",
         [("kernels/colebrook.py",
-          "        log_q = math.log(k_geometric * x * x + friction_length)\n"
-          "        # Newton's error",
-          "        q_new = k_geometric * x * x + friction_length\n"
-          "        if abs(step) <= 1e-7 * x:\n"
+          "        if abs(step) <= 3e-6 * x:\n"
           "            r = (q_new - q) / q\n"
           "            log_q += r - 0.5 * r * r\n"
           "            break\n"
+          "        log_q = math.log(q_new)\n",
           "        log_q = math.log(q_new)\n"
-          "        # Newton's error")]),
+          "        if abs(step) <= 1e-7 * x:\n"
+          "            break\n")]),
+    "PI step controller": (
+        "add: 0.9 err_n^(-0.17) err_(n-1)^(0.04) after an accepted step (Hairer's DOPRI5 "
+        "PI control, meant for steps on the stability boundary) instead of 0.9 err_n^(-1/5)",
+        [("kernels/stepper.py",
+          "def step_factor(err_norm, error_order, rejected_before):",
+          "def step_factor(err_norm, error_order, rejected_before, err_previous=1e-4):"),
+         ("kernels/stepper.py",
+          "        factor = controller_factor(err_norm, error_order)\n    upper",
+          "        factor = SAFETY * math.exp(-0.17 * math.log(err_norm)\n"
+          "                                   + 0.04 * math.log(err_previous))\n    upper"),
+         ("kernels/integrate.py",
+          "    rejected_last = False\n    while bp_index",
+          "    rejected_last = False\n    err_previous = 1e-4\n    while bp_index"),
+         ("kernels/integrate.py",
+          "            h_next = h_try * step_factor(err, error_order, rejected_last)\n",
+          "            h_next = h_try * step_factor(err, error_order, rejected_last, "
+          "err_previous)\n            err_previous = max(err, 1e-4)\n")]),
 }
 
 TIMING = r"""
@@ -77,7 +96,7 @@ for valve in ("M1", "M2", "M3"):
         start = time.perf_counter()
         out = run_cohort(params, code, settings, 10, 10, 0.0)
         times.append((time.perf_counter() - start) / 4)
-    result[valve] = {"ms": float(np.median(times)) * 1e3,
+    result[valve] = {"ms": float(np.median(times)) * 1e3, "best_ms": float(min(times)) * 1e3,
                      "rhs_evaluations": int(out["counters"][0, 2]),
                      "stroke_volume_ml": float(out["summaries"][0, 0])}
 print(json.dumps(result))
@@ -110,11 +129,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=6)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--only", nargs="+", choices=tuple(LEVERS), metavar="LEVER",
+                        help="time these levers only (default: all)")
     args = parser.parse_args()
+    levers = {name: LEVERS[name] for name in (args.only or LEVERS)}
     with tempfile.TemporaryDirectory() as work:
         base = Path(work)
         variants = {"popsim": make_variant(base, "popsim", [])}
-        for name, (_, changes) in LEVERS.items():
+        for name, (_, changes) in levers.items():
             variants[name] = make_variant(base, name, changes)
         for directory in variants.values():  # compile every variant before any timing
             time_variant(directory)
@@ -122,21 +144,27 @@ def main() -> None:
         for _ in range(args.rounds):
             for name, directory in variants.items():
                 runs[name].append(time_variant(directory))
-    print(f"python benchmarks/bench_levers.py --rounds {args.rounds}: median of {args.rounds} "
-          "rounds, ms per member (10 beats, case 3, rtol 1e-5, 1 thread), ratio to popsim")
+    print(f"python benchmarks/bench_levers.py --rounds {args.rounds}: ms per member (10 beats, "
+          "case 3, rtol 1e-5, 1 thread), median of the rounds and ratio to popsim, then the "
+          "best of all calls and its ratio (a shared machine only ever slows a run down, so "
+          "the best is the steadier figure)")
     rows = []
     for valve in ("M1", "M2", "M3"):
         base_ms = statistics.median(r[valve]["ms"] for r in runs["popsim"])
+        base_best = min(r[valve]["best_ms"] for r in runs["popsim"])
         for name in variants:
             ms = statistics.median(r[valve]["ms"] for r in runs[name])
+            best = min(r[valve]["best_ms"] for r in runs[name])
             first = runs[name][0][valve]
             rows.append({"valve": valve, "variant": name,
                          "change": LEVERS[name][0] if name in LEVERS else "as it is",
                          "ms": ms, "ratio": ms / base_ms,
+                         "best_ms": best, "best_ratio": best / base_best,
                          "rhs_evaluations": first["rhs_evaluations"],
                          "stroke_volume_ml": first["stroke_volume_ml"]})
-            print(f"{valve}  {name:<46} {ms:7.2f} ms  {ms / base_ms:5.3f}  "
-                  f"{first['rhs_evaluations']:>7} rhs  SV {first['stroke_volume_ml']:.6f} mL")
+            print(f"{valve}  {name:<46} {ms:7.2f} ms  {ms / base_ms:5.3f}  best {best:7.2f} ms  "
+                  f"{best / base_best:5.3f}  {first['rhs_evaluations']:>7} rhs  "
+                  f"SV {first['stroke_volume_ml']:.6f} mL")
     if args.json:
         args.json.write_text(json.dumps({"rounds": args.rounds, "rows": rows}, indent=1))
 

@@ -74,7 +74,9 @@ def solve_reynolds(k_geometric, friction_length, target, x_guess, log_q_guess):
     h(x) = x ln10 + ln(q) + 2 ln 2.51 - ln(target) = 0 with q = k x^2 + L, strictly increasing
     with ln10 <= h' <= ln10 + sqrt(k/L): Newton converges from any x >= x* in a few steps.
     Warm-started from the previous solution (x_guess and its ln q, log_q_guess), the first step
-    needs no logarithm, and at the root Re = sqrt(target / (k + L/x^2)) needs no exponential.
+    needs no logarithm, a step below 3e-6 x is the last, with ln q then following from its
+    series, and at the root Re = sqrt(target / (k + L/x^2)) needs no exponential: a warm call
+    costs one logarithm, of the target.
     Returns (Re, x, ln q); on the laminar branch x = sqrt(Re/64) and ln q = 0 (no warm start).
     """
     laminar_target = (k_geometric * REYNOLDS_LAMINAR_LIMIT + 64.0 * friction_length) \
@@ -97,9 +99,15 @@ def solve_reynolds(k_geometric, friction_length, target, x_guess, log_q_guess):
         x -= step
         if x < X_LAMINAR_LIMIT:
             x = X_LAMINAR_LIMIT
-        log_q = math.log(k_geometric * x * x + friction_length)
+        q_new = k_geometric * x * x + friction_length
         # Newton's error after a step is about |h''/(2h')| step^2 <= 0.1 step^2 here, so a
-        # step below 1e-7 leaves x correct to ~1e-15: no confirming iteration needed
-        if abs(step) <= 1e-7 * x:
+        # step below 3e-6 x leaves x correct to 1e-11 x: no confirming iteration. Then ln q
+        # moves by ln(1 + r), r = dq/q < 1e-5, which r - r^2/2 gives to r^3/3 < 1e-15 (over a
+        # member's ~1e5 calls at most 1e-10 in ln q, where a logarithm every call cost 7% of
+        # M3's time: benchmarks/bench_levers.py)
+        if abs(step) <= 3e-6 * x:
+            r = (q_new - q) / q
+            log_q += r - 0.5 * r * r
             break
+        log_q = math.log(q_new)
     return math.sqrt(target / (k_geometric + friction_length / (x * x))), x, log_q

@@ -70,3 +70,19 @@ def test_reynolds_solve_against_high_precision(k, length, target, x_guess):
     re, x, _ = solve_reynolds(k, length, target, x_guess, log_q_guess)
     assert re == pytest.approx(float(reynolds_exact(k, length, target)), rel=1e-11)
     assert (k + length / x**2) * re**2 == pytest.approx(target, rel=1e-11)
+
+
+@pytest.mark.parametrize("relative_change", [1e-8, 1e-6, 1e-4])
+def test_warm_started_chain_stays_exact(relative_change):
+    """The right-hand side's use: each call warm-started from the last, the target moving a
+    little per call. Calls whose Newton step is small stop after it and carry ln q on by its
+    series; neither the solution nor that ln q may drift over a member's worth of calls."""
+    k, length = 0.1155, 0.7085
+    target = 6.6e7
+    x, log_q = 0.0, 0.0
+    for i in range(100_000):
+        target *= 1.0 + relative_change * math.cos(i / 997.0)
+        re, x, log_q = solve_reynolds(k, length, target, x, log_q)
+        if i % 25_000 == 24_999:
+            assert re == pytest.approx(float(reynolds_exact(k, length, target)), rel=1e-11)
+    assert log_q == pytest.approx(math.log(k * x * x + length), abs=1e-12)
