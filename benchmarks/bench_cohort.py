@@ -2,13 +2,14 @@
 
     python benchmarks/bench_cohort.py [--n 2000] [--json out.json]
 
-Times popsim's kernel over the same sampled members with 1 and 2 threads (parallel efficiency
-= t1 / (2 t2)) and, as the machine's own ceiling, two independent one-thread processes running
+Times popsim's kernel over the same sampled members with 1 and 2 threads (parallel efficiency =
+t1 / (2 t2)) and, as the machine's own ceiling, two independent one-thread processes running
 the two halves of the members at the same moment (t1 / (t_a + t_b): nothing shared but the
-machine, so what a shared or hyper-threaded host takes off two busy cores), the whole `popsim cohort` path (sampling, start states, kernel, Parquet) in a
-fresh process, and compile time apart (a fresh process with an empty cache). It also counts
-the beats each member needs from each start strategy (fitted, the default; limit-cycle; the
-paper's), with the fitted start's pilot runs timed apart.
+machine, so what a shared or hyper-threaded host takes off two busy cores), the whole `popsim
+cohort` path (sampling, start states, kernel, Parquet) in a fresh process, and compile time
+apart (a fresh process with an empty cache). It also counts the beats each member needs from
+each start strategy (fitted, the default; limit-cycle; the paper's), with the fitted start's
+pilot runs timed apart.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ the other members test:
 
 1. Pilots exact: the fitted start learns from pilots run to the steady tolerance (1e-3), so
    their end states are off the cycle by about 0.1%, the size of the fit's error. Refit the
-   same quadratic ridge regression (popsim.cohort.design_matrix) on exact cycle states (each
+   same quadratic ridge regression (popsim.cohort.cycle_state_fit) on exact cycle states (each
    learning member run to a beat-to-beat change of 1e-6) and count the beats from its starts.
 2. A learned jump after two beats: regress the remaining distance to the cycle, y* - y2, on
    the two beat-to-beat state changes y1 - y0 and y2 - y1 (scaled, linear, ridge) over the
@@ -32,9 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from kernels import layout as L
-from popsim.cohort import (
-    PILOT_RIDGE, CohortRequest, build_members, pilot_count, conform_starts, design_matrix, start_features,
-)
+from popsim.cohort import CohortRequest, build_members, conform_starts, cycle_state_fit, pilot_count
 from popsim.engine import run_cohort
 
 EXACT_TOL = 1e-6
@@ -90,20 +88,12 @@ def main() -> None:
     baseline = beats_from(request, params[:, test], fitted[test])
 
     # 1. the fitted start's regression on exact cycle states
-    varying = np.flatnonzero(params.std(axis=1) > 1e-12 * np.abs(params).mean(axis=1))
-    features = start_features(params, varying)
-    mean, sd = features[learn].mean(axis=0), features[learn].std(axis=0)
-    sd[sd == 0] = 1.0
-    design = design_matrix((features - mean) / sd, quadratic=True)
-    penalty = PILOT_RIDGE * np.eye(design.shape[1])
-    penalty[0, 0] = 0.0
-    rows = design[learn]
-    coefficients = np.linalg.solve(rows.T @ rows + penalty, rows.T @ exact[learn])
-    exact_fit = conform_starts(design @ coefficients, params)
+    exact_fit = conform_starts(cycle_state_fit(params, learn, exact[learn], quadratic=True),
+                               params)
     from_exact = beats_from(request, params[:, test], exact_fit[test])
     # the fit's own capacity: learned on every member's exact state, judged on the same
-    every_row = np.linalg.solve(design.T @ design + penalty, design.T @ exact)
-    in_sample = conform_starts(design @ every_row, params)
+    every = slice(None)
+    in_sample = conform_starts(cycle_state_fit(params, every, exact, quadratic=True), params)
 
     # 2. the learned jump after two beats
     y1 = ends_after(request, params, fitted, 1)

@@ -278,12 +278,31 @@ def design_matrix(z: np.ndarray, quadratic: bool) -> np.ndarray:
     return np.column_stack(columns)
 
 
+def cycle_state_fit(params: np.ndarray, learn, learn_states: np.ndarray,
+                    quadratic: bool) -> np.ndarray:
+    """Every member's cycle state [member, state] predicted by a ridge regression of
+    learn_states (the states of the members params[:, learn]) on the standardised features of
+    the parameters that vary in the group (start_features, design_matrix; the intercept is
+    not shrunk). Not conformed to the members (conform_starts)."""
+    varying = np.flatnonzero(params.std(axis=1) > 1e-12 * np.abs(params).mean(axis=1))
+    features = start_features(params, varying)
+    mean = features[learn].mean(axis=0)
+    sd = features[learn].std(axis=0)
+    sd[sd == 0] = 1.0
+    design = design_matrix((features - mean) / sd, quadratic)
+    fit_rows = design[learn]
+    penalty = PILOT_RIDGE * np.eye(design.shape[1])
+    penalty[0, 0] = 0.0
+    coefficients = np.linalg.solve(fit_rows.T @ fit_rows + penalty, fit_rows.T @ learn_states)
+    return design @ coefficients
+
+
 def fitted_starts(request: CohortRequest, params: np.ndarray,
                   nominal_starts: np.ndarray) -> np.ndarray:
     """Starts predicted from the group's own pilots: the first pilot_count(n) members run from
     the nominal start to the cohort's steady tolerance; a ridge regression of their end
     states on the log of the parameters that vary in the group (quadratic from
-    QUADRATIC_MIN_PILOTS pilots on, design_matrix) predicts every member's limit-cycle state,
+    QUADRATIC_MIN_PILOTS pilots on, cycle_state_fit) predicts every member's limit-cycle state,
     conformed to it (conform_starts).
 
     Why: a member converges at the rate of the beat map's slowest modes (a pair of modulus
@@ -307,19 +326,9 @@ def fitted_starts(request: CohortRequest, params: np.ndarray,
                                                        layout.STATUS_NOT_CONVERGED)))
     if usable.size < MIN_PILOTS:
         return nominal_starts
-    spread = params.std(axis=1)
-    varying = np.flatnonzero(spread > 1e-12 * np.abs(params).mean(axis=1))
-    features = start_features(params, varying)
-    mean = features[usable].mean(axis=0)
-    sd = features[usable].std(axis=0)
-    sd[sd == 0] = 1.0
-    design = design_matrix((features - mean) / sd, usable.size >= QUADRATIC_MIN_PILOTS)
-    fit_rows = design[usable]
-    penalty = PILOT_RIDGE * np.eye(design.shape[1])
-    penalty[0, 0] = 0.0  # the intercept is not shrunk
-    coefficients = np.linalg.solve(fit_rows.T @ fit_rows + penalty,
-                                   fit_rows.T @ pilots["ends"][usable])
-    predicted = conform_starts(design @ coefficients, params)
+    predicted = conform_starts(
+        cycle_state_fit(params, usable, pilots["ends"][usable],
+                        quadratic=usable.size >= QUADRATIC_MIN_PILOTS), params)
     bad = ~np.isfinite(predicted).all(axis=1)
     predicted[bad] = nominal_starts[bad]
     return predicted
