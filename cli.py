@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import sys
+import traceback
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -30,8 +34,12 @@ app = typer.Typer(
 OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol",
                  "parameter-set", "set", "waveform", "member", "n", "grade", "seed", "spec",
                  "out", "resume", "threads", "steady-tol", "max-beats", "start", "chunk-size",
-                 "areas", "by", "samples", "parameters", "RESULTS", "kind", "scheduler",
-                 "address", "workers", "color-by"}
+                 "areas", "by", "samples", "parameters", "scheduler", "address", "workers",
+                 "color-by", "json"}
+ARGUMENT_FIELDS = {"RESULTS": "RESULTS", "kind": "KIND"}  # positional: named without dashes
+DEBUG_VARIABLE = "POPSIM_DEBUG"  # set (to anything but 0) to see tracebacks
+TABLE_SUFFIXES = (".parquet", ".csv")
+_debug = os.environ.get(DEBUG_VARIABLE, "0") not in ("", "0")
 
 
 def _parse_sets(pairs: list[str]) -> dict[str, float]:
@@ -48,6 +56,32 @@ def _parse_sets(pairs: list[str]) -> dict[str, float]:
     return out
 
 
+def _write_table(frame, out: Path) -> None:
+    """A small result table as Parquet or CSV, by the suffix of ``out`` (TABLE_SUFFIXES)."""
+    import pyarrow as pa
+    import pyarrow.csv as pa_csv
+    from popsim.io import atomic_path, write_table_atomically
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    if out.suffix.lower() == ".csv":
+        with atomic_path(out) as tmp:
+            pa_csv.write_csv(table, tmp)
+    else:
+        write_table_atomically(table, out)
+
+
+def _check_table_target(out: Path) -> None:
+    """A summary table's path: .parquet or .csv, writable, not someone else's file."""
+    from popsim.outputs import check_output_path, check_parquet_target
+    check_output_path(out, "out", TABLE_SUFFIXES)
+    if out.suffix.lower() == ".parquet":
+        check_parquet_target(out)
+
+
+def _finite_or_none(value):
+    """JSON has no NaN or infinity: such a number is null."""
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
 def _format_value(value: float) -> str:
     if isinstance(value, float) and math.isnan(value):
         return "-"
@@ -57,8 +91,11 @@ def _format_value(value: float) -> str:
 
 
 @app.callback()
-def _popsim() -> None:
+def _popsim(debug: bool = typer.Option(False, "--debug", help="Show the traceback of an "
+                                       f"error (or set {DEBUG_VARIABLE}=1).")) -> None:
     """popsim: population simulator of aortic stenosis."""
+    global _debug
+    _debug = _debug or debug
 
 
 @app.command()
@@ -70,14 +107,15 @@ def simulate(
     area: Optional[float] = typer.Option(None, help="Aortic opening area A_base*Ar_max in cm2, "
                                          "in (0, A_base] (4.79 cm2 for the 24.7 mm valve); "
                                          "replaces the case's stenosis."),
-    beats: int = typer.Option(10, help="Beats to simulate from the paper's start (>= 2); the "
-                              "last one is summarised."),
+    beats: int = typer.Option(10, help="Beats to simulate from the paper's start (2 to "
+                              "10,000); the last one is summarised."),
     method: str = typer.Option("tsit5", help="tsit5 (adaptive Tsitouras 5/4) or rk4 "
                                "(fixed-step classic Runge-Kutta)."),
     dt: Optional[float] = typer.Option(None, help="Fixed step of rk4 in s, in (0, 0.1] "
                                        "(default 1e-4 s); ignored by tsit5."),
-    rtol: float = typer.Option(1e-4, help="Relative tolerance of tsit5 (> 0)."),
-    atol: float = typer.Option(1e-6, help="Absolute tolerance of tsit5 (> 0), in the units "
+    rtol: float = typer.Option(1e-4, help="Relative tolerance of tsit5, in [1e-12, 0.1]."),
+    atol: float = typer.Option(1e-6, help="Absolute tolerance of tsit5, in [1e-14, 1], in "
+                               "the units "
                                "of each state (mL, mmHg, mL/s, rad, rad/s)."),
     parameter_set: str = typer.Option("default", help="default (atrial elastances 0.25/0.15 "
                                       "mmHg/mL, MODEL.md) or as_printed (Table heart_table_a "
@@ -97,18 +135,18 @@ def simulate(
                                          "model options are then ignored."),
 ):
     """Simulate the paper's patient (or one cohort member) and print its last beat."""
-    from popsim.errors import InputError
     from popsim.simulate import simulate as run
     from popsim.results import column_units
     from popsim.summaries import COUNTER_DEFINITIONS, SUMMARY_UNITS
     units = column_units()
 
-    if waveform is not None and waveform.suffix != ".parquet":
-        raise InputError("waveform", "a path ending in .parquet", str(waveform))
+    if waveform is not None:
+        from popsim.outputs import check_parquet_target
+        check_parquet_target(waveform, "waveform")
     if member is not None:
         from popsim.member import simulate_member_row
         result = simulate_member_row(member, waveform=waveform is not None)
-        case, area = None, None
+        case, area, beats = None, None, result.beats_asked
     else:
         result = run(valve=valve, case=case, area_cm2=area, beats=beats, method=method, dt=dt,
                      rtol=rtol, atol=atol, parameter_set=parameter_set,
@@ -122,15 +160,14 @@ def simulate(
     if member is not None:
         record["member"] = member
     if as_json:
-        print(json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v)
-                          for k, v in record.items()}))
+        print(json.dumps({k: _finite_or_none(v) for k, v in record.items()}, allow_nan=False))
         return
     if member is not None:
         title = f"popsim {result.valve}, cohort member {member}"
     else:
         title = f"popsim {result.valve}, " + (f"case {case}" if area is None
                                              else f"aortic opening {area:g} cm2")
-    print(f"{title}: beat {result.beats} of {result.beats}, status {result.status}"
+    print(f"{title}: beat {result.beats} of {beats}, status {result.status}"
           + (f" ({result.status_detail})" if result.status_detail else ""))
     echo = result.echo
     width = max(map(len, [*result.summary, *echo])) + 2
@@ -165,7 +202,8 @@ def cohort(
                                         "adult aortic-stenosis cohort of "
                                         "cohorts/adult_aortic_stenosis.toml."),
     set_: list[str] = typer.Option([], "--set", help="NAME=VALUE: fix one parameter for every "
-                                   "member; repeatable."),
+                                   "member (popsim parameters lists them; not the aortic "
+                                   "opening, which the grade sets); repeatable."),
     out: Optional[Path] = typer.Option(None, help="Output Parquet file (default GRADE.parquet, "
                                        "case-N.parquet or all.parquet); with --scheduler dask "
                                        "a Parquet dataset directory of that name."),
@@ -176,13 +214,14 @@ def cohort(
                                           "each worker (default: the worker's threads)."),
     steady_tol: float = typer.Option(1e-3, help="Steady state: largest beat-to-beat relative "
                                      "change of the summary, in (0, 1)."),
-    max_beats: int = typer.Option(30, help="Beats at most; a member still above --steady-tol "
-                                  "then is written with status not_converged."),
-    rtol: float = typer.Option(1e-5, help="Relative tolerance of tsit5 (> 0). The cohort "
-                               "default is below the paper's 1e-4, where the beat summaries "
+    max_beats: int = typer.Option(30, help="Beats at most (up to 10,000); a member still "
+                                  "above --steady-tol then is written with status "
+                                  "not_converged."),
+    rtol: float = typer.Option(1e-5, help="Relative tolerance of tsit5, in [1e-12, 0.1]. The "
+                               "cohort default is below the paper's 1e-4, where the beat summaries "
                                "carry up to 0.5% of noise from beat to beat: more than the "
                                "steady-state tolerance."),
-    atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5 (> 0)."),
+    atol: float = typer.Option(1e-7, help="Absolute tolerance of tsit5, in [1e-14, 1]."),
     start: str = typer.Option("fitted", help="fitted (each member's limit cycle predicted from "
                               "256 pilot members of its group), limit-cycle (the nominal "
                               "patient's periodic state, rescaled to each member's blood "
@@ -226,6 +265,13 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
         valve=valve, seed=seed, spec=load_spec(spec), sets=_parse_sets(set_),
         settings=SolverSettings(rtol=rtol, atol=atol), steady_tol=steady_tol,
         max_beats=max_beats, start=start, chunk_size=chunk_size, **kind)
+    if scheduler == "dask":
+        from popsim.distributed import prepare_dask_run
+        members = prepare_dask_run(request, out, resume)
+    else:
+        from popsim.runner import prepare_run
+        used = set_threads(threads)
+        members = prepare_run(request, out, resume)
     progress = Progress(request.size, quiet=quiet, tty=sys.stderr.isatty(),
                         write=lambda text: (sys.stderr.write(text), sys.stderr.flush()))
     command = " ".join(["popsim", *sys.argv[1:]])
@@ -233,19 +279,17 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
         f"{request.valve.upper()}, seed {seed}"
     try:
         if scheduler == "dask":
-            from popsim.dataset import check_output
             from popsim.distributed import describe_cluster, open_client, run_on_dask
-            check_output(out, resume)
             with open_client(address, workers) as client:
                 if not quiet:
                     print(f"{about}, {describe_cluster(client)} -> {out}/", file=sys.stderr)
                 run_on_dask(request, out, client, resume=resume, progress=progress,
-                            command=command, threads=threads)
+                            command=command, threads=threads, members=members)
         else:
-            used = set_threads(threads)
             if not quiet:
                 print(f"{about}, {used} threads -> {out}", file=sys.stderr)
-            run_to_parquet(request, out, resume=resume, progress=progress, command=command)
+            run_to_parquet(request, out, resume=resume, progress=progress, command=command,
+                           members=members)
     except KeyboardInterrupt:
         what = "partitions" if scheduler == "dask" else "chunks"
         print(f"\ninterrupted: the finished {what} are kept in {out}.parts; rerun the same "
@@ -257,18 +301,23 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
 
 
 def _parse_areas(text: str) -> tuple[float, ...]:
+    from popsim.cohort import AREAS_LIMIT
     from popsim.errors import InputError
     try:
         if ":" in text:
             low, high, count = text.split(":")
-            if int(count) < 1:
-                raise ValueError
+            if not 1 <= int(count) <= AREAS_LIMIT:
+                raise InputError("areas", f"LOW:HIGH:COUNT with COUNT in [1, {AREAS_LIMIT}]",
+                                 text)
             return tuple(float(a) for a in np.round(np.linspace(float(low), float(high),
                                                                 int(count)), 6))
-        return tuple(float(a) for a in text.split(","))
+        areas = tuple(float(a) for a in text.split(","))
     except ValueError:
         raise InputError("areas", "LOW:HIGH:COUNT or a comma list of areas in cm2", text) \
             from None
+    if len(areas) > AREAS_LIMIT:
+        raise InputError("areas", f"at most {AREAS_LIMIT} areas", f"{len(areas)} areas")
+    return areas
 
 
 @app.command()
@@ -308,7 +357,7 @@ def analyze(
     results: Path = typer.Argument(..., help="A cohort or sweep Parquet file."),
     by: Optional[str] = typer.Option(None, help="Group by this column (default: grade, or "
                                      "area_cm2 for a sweep)."),
-    out: Optional[Path] = typer.Option(None, help="Summary Parquet file (default "
+    out: Optional[Path] = typer.Option(None, help="Summary table, .parquet or .csv (default "
                                        "RESULTS-summary.parquet)."),
 ):
     """Per grade or area: median, IQR and 5-95% of the catheter and Doppler mean gradients, peak
@@ -317,14 +366,13 @@ def analyze(
     for the members' heart rates; the share whose grades by area, gradient and velocity
     disagree; and, for valves severe by area, the share of each flow-gradient class."""
     from popsim.analysis import describe, format_table, read_results
-    from popsim.io import write_table_atomically
-    import pyarrow as pa
 
+    out = out or results.with_name(results.stem + "-summary.parquet")
+    _check_table_target(out)
     frame = read_results(results, ["status"])
     summary = describe(frame, by)
     print(format_table(summary))
-    out = out or results.with_name(results.stem + "-summary.parquet")
-    write_table_atomically(pa.Table.from_pandas(summary, preserve_index=False), out)
+    _write_table(summary, out)
     print(f"wrote {out}")
 
 
@@ -342,7 +390,7 @@ def sensitivity(
     spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML): the parameters "
                                         "and their ranges."),
     set_: list[str] = typer.Option([], "--set", help="NAME=VALUE for every member."),
-    out: Path = typer.Option(Path("sobol.parquet"), help="Indices as Parquet."),
+    out: Path = typer.Option(Path("sobol.parquet"), help="Indices, .parquet or .csv."),
     threads: Optional[int] = typer.Option(None, help="Threads (default: all cores)."),
 ):
     """Sobol first-order and total indices (SALib) of mean gradient and peak velocity."""
@@ -350,13 +398,14 @@ def sensitivity(
     from cohorts.spec import load_spec
     from popsim.cohort import CohortRequest, set_threads
     from popsim.errors import InputError
-    from popsim.io import write_table_atomically
     from popsim.sensitivity import cohort_evaluator, problem_from_spec, sobol_indices
-    import pyarrow as pa
 
     given = [x is not None for x in (area, grade, case)]
     if sum(given) != 1:
         raise InputError("area", "given, or --grade or --case instead (exactly one)")
+    if area is not None and not 0 < area <= 5.0:
+        raise InputError("area", "in (0, 5] cm2", area)
+    _check_table_target(out)
     if grade is not None:
         check_grade(grade)
         if grade == "all" or band_midpoint(grade) is None:
@@ -371,7 +420,7 @@ def sensitivity(
     problem = problem_from_spec(request.spec, names)
     indices = sobol_indices(problem, cohort_evaluator(request, problem), samples, seed)
     print(indices.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    write_table_atomically(pa.Table.from_pandas(indices, preserve_index=False), out)
+    _write_table(indices, out)
     print(f"wrote {out}")
 
 
@@ -396,8 +445,13 @@ def plot(
     from popsim import plots
     from popsim.analysis import read_results
     from popsim.errors import InputError
+    from popsim.outputs import check_output_path
 
+    kinds = ("gradient-area", "distributions", "waveforms", "sobol")
+    if kind not in kinds:
+        raise InputError("kind", "one of " + ", ".join(kinds), kind)
     out = out or Path(f"{kind}.png")
+    check_output_path(out, "out", plots.FORMATS)
     if kind in ("gradient-area", "distributions", "sobol") and results is None:
         raise InputError("RESULTS", f"a results file for {kind}")
     if kind == "gradient-area":
@@ -419,11 +473,20 @@ def plot(
             result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
         else:
             from popsim.simulate import simulate as run
-            result, title = run(valve=valve, case=case, waveform=True), f"{valve.upper()}, case {case}"
+            result = run(valve=valve, case=case, waveform=True)
+            title = f"{valve.upper()}, case {case}"
         plots.waveforms(result.waveform, out, f"popsim {title}: last beat")
-    else:
-        raise InputError("kind", "one of gradient-area, distributions, waveforms, sobol", kind)
     print(f"wrote {out}")
+
+
+@app.command()
+def parameters() -> None:
+    """List the model's parameters: name, nominal value, unit, allowed range and what each is
+    (the names --set and a cohort definition take)."""
+    from popsim.parameters import PARAMETER_TABLE
+    width = max(len(p.name) for p in PARAMETER_TABLE) + 2
+    for p in PARAMETER_TABLE:
+        print(f"{p.name:<{width}}{p.value:>10g}  {p.range_text:<28}{p.description}")
 
 
 @app.command()
@@ -440,39 +503,87 @@ def bench(
     import json as json_module
     from popsim.benchmark import matched_text, run_benchmark
 
+    if as_json is not None:
+        from popsim.outputs import check_output_path
+        check_output_path(as_json, "json", (".json",))
     print("popsim bench" + (" --quick" if quick else "") + ": 10 beats per member, compile "
           "time excluded (every method runs once first)")
     report = run_benchmark(quick=quick)
     print(matched_text(report["matched"]))
     if as_json is not None:
-        as_json.parent.mkdir(parents=True, exist_ok=True)
-        as_json.write_text(json_module.dumps(report, indent=1))
+        from popsim.io import atomic_path
+        with atomic_path(as_json) as tmp:
+            tmp.write_text(json_module.dumps(report, indent=1))
         print(f"wrote {as_json}")
 
 
-def _fail(message: str) -> None:
+def _fail(message: str, code: int = 2) -> None:
     print(f"popsim: error: {message}", file=sys.stderr)
-    sys.exit(2)
+    sys.exit(code)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """popsim's own warnings as one line each; the rest of the libraries' stay quiet unless
+    --debug is given."""
+    from popsim.errors import PopsimWarning
+    if issubclass(category, PopsimWarning):
+        print(f"popsim: warning: {message}", file=sys.stderr)
+    elif _debug:
+        print(warnings.formatwarning(message, category, filename, lineno, line),
+              file=sys.stderr, end="")
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _field_name(field: str) -> str:
+    if field in ARGUMENT_FIELDS:
+        return ARGUMENT_FIELDS[field]
+    return f"--{field}" if field in OPTION_FIELDS else field
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: usage errors and bad input end in one line and exit code 2."""
-    from popsim.errors import InputError
+    """Console entry point: bad input ends in one line and exit code 2, a run that cannot give
+    its result in one line and exit code 1, Ctrl-C in exit code 130; --debug (or POPSIM_DEBUG=1)
+    shows the traceback of anything unexpected."""
+    from popsim.errors import InputError, RunFailed
 
+    global _debug
+    _debug = os.environ.get(DEBUG_VARIABLE, "0") not in ("", "0")
     command = typer.main.get_command(app)
+    previous = warnings.showwarning
+    warnings.showwarning = _show_warning
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:  # a kill ends as Ctrl-C does:
+        signal.signal(signal.SIGTERM, _interrupt)          # what is saved stays, locks go
     try:
         command.main(args=argv, prog_name="popsim", standalone_mode=False)
     except InputError as err:
-        field = f"--{err.field}" if err.field in OPTION_FIELDS else err.field
         got = "" if err.got is None else f" (got {err.got!r})"
-        _fail(f"{field} must be {err.allowed}{got}")
+        _fail(f"{_field_name(err.field)} must be {err.allowed}{got}")
     except click_exceptions.UsageError as err:
         if NO_ARGS_IS_HELP is not None and isinstance(err, NO_ARGS_IS_HELP):
             command.main(args=["--help"], prog_name="popsim", standalone_mode=False)
             sys.exit(0)
         _fail(err.format_message().replace("\n", " "))
-    except typer.Abort:
-        _fail("aborted")
+    except (typer.Abort, KeyboardInterrupt):
+        _fail("interrupted", 130)
+    except RunFailed as err:
+        _fail(str(err), 1)
+    except MemoryError:
+        if _debug:
+            raise
+        _fail("out of memory (a smaller --n or --chunk-size needs less)", 1)
+    except Exception as err:  # anything else is popsim's fault: one line, the traceback on ask
+        if _debug:
+            raise
+        where = traceback.extract_tb(err.__traceback__)[-1]
+        first = str(err).splitlines()[0] if str(err) else ""
+        _fail(f"internal error, {type(err).__name__}: {first}"
+              f" (at {Path(where.filename).name}:{where.lineno}; {DEBUG_VARIABLE}=1 shows the "
+              "traceback)", 1)
+    finally:
+        warnings.showwarning = previous
 
 
 if __name__ == "__main__":

@@ -17,6 +17,12 @@ def _per_member(pair: tuple[float, float], male: np.ndarray) -> np.ndarray:
 
 
 def _draw(dist: ParameterDistribution, male: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    with np.errstate(over="ignore", invalid="ignore"):  # a non-finite draw is redrawn
+        return _draw_truncated(dist, male, rng)
+
+
+def _draw_truncated(dist: ParameterDistribution, male: np.ndarray,
+                    rng: np.random.Generator) -> np.ndarray:
     low = _per_member(dist.low, male)
     high = _per_member(dist.high, male)
     if dist.distribution == "uniform":
@@ -34,7 +40,7 @@ def _draw(dist: ParameterDistribution, male: np.ndarray, rng: np.random.Generato
             return rng.normal(mean[index], sd[index])
     values = draw(np.arange(male.size))
     for _ in range(MAX_REDRAWS):  # truncation by redrawing what falls outside [low, high]
-        outside = np.flatnonzero((values < low) | (values > high))
+        outside = np.flatnonzero(~((values >= low) & (values <= high)))  # NaN too
         if outside.size == 0:
             return values
         values[outside] = draw(outside)

@@ -15,7 +15,9 @@ def by_sex(value, where: str) -> tuple[float, float]:
         pair = (value["female"], value["male"])
     else:
         pair = (value, value)
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair):
+        raise InputError(where, "a number", value)
     try:
         return float(pair[0]), float(pair[1])
-    except (TypeError, ValueError):
-        raise InputError(where, "a number", value) from None
+    except OverflowError:  # an integer past float range
+        raise InputError(where, "a number within float range", value) from None

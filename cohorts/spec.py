@@ -14,6 +14,7 @@ from cohorts.sexes import SEXES, by_sex
 from cohorts.timing import ActivationTiming, parse_timing
 from popsim.body import BODY_BUILD, BODY_SIZE
 from popsim.errors import InputError
+from popsim.model import OPENING_PARAMETERS
 from popsim.parameters import PARAMETERS
 
 DEFAULT_SPEC = Path(__file__).with_name("adult_aortic_stenosis.toml")
@@ -81,8 +82,8 @@ def _parameter(name: str, entry: dict, section: str = "parameters",
         sd = by_sex(entry.get("sd"), f"{where}.sd")
         if not all(map(math.isfinite, mean)):
             raise InputError(f"{where}.mean", "a finite number", entry.get("mean"))
-        if not all(s > 0 for s in sd):
-            raise InputError(f"{where}.sd", "a number > 0", entry.get("sd"))
+        if not all(0 < s < math.inf for s in sd):
+            raise InputError(f"{where}.sd", "a finite number > 0", entry.get("sd"))
         if kind == "lognormal" and not all(m > 0 for m in mean):
             raise InputError(f"{where}.mean", "a number > 0 for a lognormal", entry.get("mean"))
     for i, sex in enumerate(SEXES):
@@ -103,10 +104,8 @@ def _parameter(name: str, entry: dict, section: str = "parameters",
             try:
                 param.check(value)
             except InputError:
-                bracket = "[" if param.low_inclusive else "("
                 raise InputError(f"{where}.{end}", f"inside the allowed range of {name}, "
-                                 f"{bracket}{param.low:g}, {param.high:g}] {param.unit}",
-                                 value) from None
+                                 f"{param.range_text}", value) from None
     elif not (support_low > 0 or kind == "lognormal"):
         raise InputError(f"{where}.low", "a ratio > 0 (relative_to needs a positive factor)",
                          support_low)
@@ -120,16 +119,30 @@ def parse_spec(text: str, origin: str = "definition") -> CohortSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError("spec", f"valid TOML ({origin}: {err})") from None
+    if not data:
+        raise InputError("spec", f"a cohort definition with [parameters.NAME] tables ({origin} "
+                         "is empty)")
     known = {"cohort", "parameters", "body", "timing"}
     for key in data:
         if key not in known:
             raise InputError(key, "one of the tables [cohort], [parameters.NAME], [body.NAME], "
                              "[timing.NAME]", key)
     head = data.get("cohort", {})
+    if not isinstance(head, dict):
+        raise InputError("[cohort]", "a table (name, description, male_fraction)", head)
+    for key in head:
+        if key not in ("name", "description", "male_fraction", "male_fraction_source"):
+            raise InputError(f"cohort.{key}", "one of name, description, male_fraction, "
+                             "male_fraction_source", key)
     fraction = head.get("male_fraction", 0.5)
-    if not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
+    if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) \
+            or not 0.0 <= fraction <= 1.0:
         raise InputError("cohort.male_fraction", "a number in [0, 1]", fraction)
     params = _section(data, "parameters", PARAMETERS)
+    opening = [d.name for d in params if d.name in OPENING_PARAMETERS]
+    if opening:
+        raise InputError(f"parameters.{opening[0]}", "left out: the aortic opening comes from "
+                         "the request's grade, case or areas")
     body = _section(data, "body", BODY_SIZE)
     drawn = {d.name for d in body}
     if drawn and ("height_cm" not in drawn or len(drawn & set(BODY_BUILD)) != 1):
@@ -148,7 +161,7 @@ def _section(data: dict, section: str, table: dict) -> tuple[ParameterDistributi
     """The [section.NAME] tables of a definition, validated; relative_to names one above."""
     entries = data.get(section, {})
     if not isinstance(entries, dict):
-        raise InputError(section, f"tables [{section}.NAME]", entries)
+        raise InputError(f"[{section}]", f"tables [{section}.NAME]", entries)
     dists = tuple(_parameter(name, entry, section, table) for name, entry in entries.items())
     names = [d.name for d in dists]
     for d in dists:
@@ -170,6 +183,7 @@ def load_spec(path: str | Path | None = None) -> CohortSpec:
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as err:
-        raise InputError("spec", "a readable TOML file", f"{path}: {err.strerror or err}") \
-            from None
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else \
+            "not UTF-8 text" if isinstance(err, UnicodeDecodeError) else type(err).__name__
+        raise InputError("spec", f"a readable TOML file ({reason})", str(path)) from None
     return parse_spec(text, str(path))

@@ -22,7 +22,7 @@ from kernels.events import (
 )
 from kernels.stepper import (
     MAX_SHRINK, all_finite, controller_factor, error_norm, evaluate_rhs, interpolate_components,
-    rk_step, step_factor, step_quadratures,
+    rk_step, step_factor, step_quadratures, volumes_nonnegative,
 )
 from kernels.summary import (
     N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_integrate, beat_reset,
@@ -329,6 +329,8 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
             record_point(t, y, held, wave, wave_count)
         tally[C_STEPS] += 1
         beat_steps += 1
+        if not volumes_nonnegative(y):
+            return L.STATUS_NEGATIVE_VOLUME, h, n_trail
         h = h_next
         if lands:
             bp_index += 1

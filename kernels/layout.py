@@ -106,11 +106,13 @@ AUX_Q, AUX_DP, AUX_AR, AUX_RE, AUX_KT = AUX_Q_AO, AUX_DP_AO, AUX_AR_AO, AUX_RE_A
 FREE, HELD_OPEN, HELD_CLOSED = 0, 1, -1
 
 # Member status codes.
-STATUS_OK, STATUS_NOT_CONVERGED, STATUS_STEP_UNDERFLOW, STATUS_TOO_MANY_STEPS, STATUS_NONFINITE = range(5)
+(STATUS_OK, STATUS_NOT_CONVERGED, STATUS_STEP_UNDERFLOW, STATUS_TOO_MANY_STEPS,
+ STATUS_NONFINITE, STATUS_NEGATIVE_VOLUME) = range(6)
 STATUS_REASONS = (
     "",
     "beat-to-beat change above tolerance after the maximum number of beats",
     "step size underflow",
     "too many steps in one beat",
     "non-finite state",
+    "negative chamber volume (a state no circulation can be in)",
 )

@@ -162,3 +162,13 @@ def all_finite(y):
         if not math.isfinite(y[j]):
             return False
     return True
+
+
+@njit(cache=True)
+def volumes_nonnegative(y):
+    """Every chamber volume [mL] at or above zero. Vessel pressures are not asked: from the
+    paper's start (every vessel at 1 mmHg, 800 mL in the LV) the veins pass below zero in
+    the first beats of healthy members, and a steady member's are well above."""
+    if y[L.V_LA] < 0.0 or y[L.V_LV] < 0.0 or y[L.V_RA] < 0.0 or y[L.V_RV] < 0.0:
+        return False
+    return True

@@ -25,11 +25,14 @@ STATISTICS = ("n", "median", "q25", "q75", "p05", "p95")
 def read_results(path: str | Path, columns: list[str] | None = None) -> pd.DataFrame:
     """A popsim results table; a clear error for a missing, unreadable or empty file."""
     path = Path(path)
+    if not path.exists():
+        raise InputError("RESULTS", "an existing popsim results file", str(path))
     try:
         frame = pq.read_table(path).to_pandas()
     except (OSError, pa.ArrowInvalid) as err:
-        raise InputError("RESULTS", "a readable Parquet file of popsim results",
-                         f"{path}: {err}") from None
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise InputError("RESULTS", f"a readable Parquet file of popsim results ({reason})",
+                         str(path)) from None
     if frame.empty:
         raise InputError("RESULTS", "a table with at least one row", str(path))
     for column in columns or ():

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from typing import Callable
 
@@ -19,9 +21,11 @@ from cohorts.timing import ActivationTiming, draw_spread
 from kernels import layout
 from popsim import __version__
 from popsim.body import BODY_SIZE_NAMES
-from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
-from popsim.errors import InputError
-from popsim.model import CASES, VALVE_MODELS, angle_of_area_ratio, base_area_cm2, check_case
+from popsim.engine import BEATS_LIMIT, SolverSettings, run_cohort, run_member_with_waveform
+from popsim.errors import InputError, PopsimWarning
+from popsim.model import (
+    CASES, OPENING_PARAMETERS, VALVE_MODELS, angle_of_area_ratio, base_area_cm2, check_case,
+)
 from popsim.parameters import (
     PARAMETER_INDEX, PARAMETER_TABLE, PARAMETERS, default_vector,
 )
@@ -31,6 +35,10 @@ COHORT_ATOL = 1e-7
 STEADY_TOL = 1e-3
 MAX_BEATS = 30
 MIN_BEATS = 2
+AREAS_LIMIT = 10_000  # opening areas of one sweep
+# Memory a member holds while a cohort runs (parameters, start, identity, body size, the
+# sampling's temporaries), with room to spare: benchmarks/results/member_memory.md.
+MEMBER_BYTES = 2048
 CHUNK_SIZE = 250
 START_STRATEGIES = ("fitted", "limit-cycle", "paper")
 NOMINAL_BEATS = 40   # beats for the nominal patient's limit cycle (the start of every member)
@@ -61,11 +69,14 @@ class CohortRequest:
     areas: tuple[float, ...] | None = None  # a sweep: the same members at each opening area
 
     def __post_init__(self):
-        if not isinstance(self.n, int) or self.n < 1:
+        if not _is_integer(self.n) or self.n < 1:
             raise InputError("n", "an integer >= 1", self.n)
         if self.areas is not None:
-            if not self.areas or not all(0 < a <= 5.0 for a in self.areas):
-                raise InputError("areas", "opening areas in (0, 5] cm2", self.areas)
+            if not 1 <= len(self.areas) <= AREAS_LIMIT:
+                raise InputError("areas", f"1 to {AREAS_LIMIT} opening areas", len(self.areas))
+            if not all(0 < a <= 5.0 for a in self.areas):
+                bad = next(a for a in self.areas if not 0 < a <= 5.0)
+                raise InputError("areas", "opening areas in (0, 5] cm2", bad)
             if self.grade is not None or self.case is not None:
                 raise InputError("areas", "given without --grade or --case")
         elif (self.grade is None) == (self.case is None):
@@ -76,22 +87,28 @@ class CohortRequest:
             check_case(self.case)
         if self.valve.upper() not in VALVE_MODELS:
             raise InputError("valve", "one of M1, M2, M3", self.valve)
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise InputError("seed", "an integer >= 0", self.seed)
+        if not _is_integer(self.seed) or not 0 <= self.seed < 2**63:
+            raise InputError("seed", "an integer in [0, 2^63)", self.seed)
         for name, value in self.sets.items():
             if name not in PARAMETERS:
-                raise InputError("set", "NAME=VALUE with NAME a parameter of "
-                                 "popsim.parameters.PARAMETER_TABLE", name)
+                raise InputError("set", "NAME=VALUE with NAME a parameter (popsim parameters "
+                                 "lists them)", name)
+            if name in OPENING_PARAMETERS:
+                raise InputError("set", "a parameter other than " + " and ".join(
+                    OPENING_PARAMETERS) + ": the aortic opening comes from --grade, --case "
+                    "or the sweep's --areas", name)
             PARAMETERS[name].check(float(value))
         if not (0 < self.steady_tol < 1):
             raise InputError("steady-tol", "in (0, 1)", self.steady_tol)
-        if not (2 <= self.min_beats <= self.max_beats):
-            raise InputError("max-beats", f"an integer >= min beats ({self.min_beats}) >= 2",
+        if not (_is_integer(self.max_beats) and 2 <= self.min_beats <= self.max_beats
+                <= BEATS_LIMIT):
+            raise InputError("max-beats", f"an integer in [{self.min_beats}, {BEATS_LIMIT}]",
                              self.max_beats)
         if self.start not in START_STRATEGIES:
             raise InputError("start", "one of " + ", ".join(START_STRATEGIES), self.start)
-        if self.chunk_size < 1:
+        if not _is_integer(self.chunk_size) or self.chunk_size < 1:
             raise InputError("chunk-size", "an integer >= 1", self.chunk_size)
+        check_memory(self.size, "n" if self.areas is None else "areas")
 
     @property
     def valve_code(self) -> int:
@@ -119,6 +136,34 @@ class CohortRequest:
             "max_beats": self.max_beats, "start": self.start, "chunk_size": self.chunk_size,
             "areas": None if self.areas is None else list(self.areas),
         }
+
+
+def _is_integer(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def available_memory() -> int:
+    """Bytes this machine can give a new allocation (MemAvailable on Linux, else physical)."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 2**62
+
+
+def check_memory(members: int, field: str) -> None:
+    """Refuse a cohort whose members do not fit in the memory available now."""
+    limit = available_memory() // MEMBER_BYTES
+    if members > limit:
+        raise InputError(field, f"a cohort of at most about {limit:,} members on this machine "
+                         f"({available_memory() / 2**30:.1f} GiB free; split it by --seed, or "
+                         "run past one machine with --scheduler dask)", f"{members:,} members")
 
 
 @dataclass
@@ -190,14 +235,17 @@ def check_members(params: np.ndarray) -> None:
     """Every member's parameters in range (vectorised check_vector): one line names the first
     parameter out of range and how many members it affects."""
     for param, row in zip(PARAMETER_TABLE, params):
-        ok = np.isfinite(row) & (row <= param.high) & (
-            (row >= param.low) if param.low_inclusive else (row > param.low))
+        ok = param.allows(row)
         if not ok.all():
-            bad = row[~ok][0]
-            bracket = "[" if param.low_inclusive else "("
-            raise InputError(param.name, f"in {bracket}{param.low:g}, {param.high:g}] "
-                             f"{param.unit} for every member ({(~ok).sum()} outside)", float(bad))
+            raise InputError(param.name, f"in {param.range_text} for every member "
+                             f"({(~ok).sum()} outside)", float(row[~ok][0]))
     get = lambda name: params[PARAMETER_INDEX[name]]  # noqa: E731
+    closed = get("theta_min_ao") >= get("theta_max_ao")
+    if closed.any():
+        raise InputError("theta_min_ao", "below the stop angle of the requested aortic opening "
+                         f"for every member ({closed.sum()} members open to theta_max_ao "
+                         f"{get('theta_max_ao')[closed].min():.1f} deg or less, at or below "
+                         "their closed stop)", float(get("theta_min_ao")[closed][0]))
     for v in layout.VALVE_NAMES:
         if np.any(get(f"theta_min_{v}") >= get(f"theta_max_{v}")):
             raise InputError(f"theta_min_{v}", f"below theta_max_{v} for every member")
@@ -225,6 +273,10 @@ def start_volume(params: np.ndarray) -> np.ndarray:
         params[c] for _, c in COMPLIANCES)
 
 
+class NominalFailed(RuntimeError):
+    """The nominal patient of a group, whose limit cycle starts its members, did not run."""
+
+
 def nominal_limit_cycle(request: CohortRequest, group: str) -> np.ndarray:
     """State at a beat start on the limit cycle of the paper's patient with this group's
     opening (the grade's mid-band area), run NOMINAL_BEATS beats."""
@@ -243,8 +295,8 @@ def nominal_limit_cycle(request: CohortRequest, group: str) -> np.ndarray:
         vector[PARAMETER_INDEX["theta_max_ao"]] = angle_of_area_ratio(ratio)
     out = run_member_with_waveform(vector, request.valve_code, request.settings, NOMINAL_BEATS)
     if out["status"][0] != layout.STATUS_OK:
-        raise RuntimeError(f"the nominal patient of {group} did not run: status "
-                           f"{out['status'][0]}")
+        raise NominalFailed(f"the nominal patient of {group} did not run "
+                            f"({layout.STATUS_REASONS[out['status'][0]]})")
     return out["wave"][-1, 1:1 + layout.N_STATES].copy()
 
 
@@ -333,8 +385,8 @@ def fitted_starts(request: CohortRequest, params: np.ndarray,
     time (15 beats against 9) for the same beats afterwards (5.05 on 1,200 severe M3
     members); 512 pilots instead of 256 saved 1.4% of the beats for 2.5 s more. The pilots'
     rows are not reused: every member, pilot or not, runs from its fitted start, so a row does
-    not depend on whether it was a pilot. Falls back to nominal_starts for groups too small to have MIN_PILOTS pilots,
-    or where fewer than MIN_PILOTS pilots converged."""
+    not depend on whether it was a pilot. Falls back to nominal_starts for groups too small to
+    have MIN_PILOTS pilots, or where fewer than MIN_PILOTS pilots converged."""
     n = params.shape[1]
     k = pilot_count(n)
     if k < MIN_PILOTS:
@@ -355,19 +407,30 @@ def fitted_starts(request: CohortRequest, params: np.ndarray,
 
 def group_starts(request: CohortRequest, group: str, params: np.ndarray) -> np.ndarray:
     """Start states [member, state] of one group's members by request.start: NaN rows (the
-    paper's start), the nominal limit cycle rescaled to each member, or the fitted start."""
+    paper's start), the nominal limit cycle rescaled to each member, or the fitted start.
+    Where the group's nominal patient does not run, its members start from the paper's start
+    (with a warning), so that each member's own run decides its status."""
+    paper = np.full((params.shape[1], layout.N_STATES), np.nan)
     if request.start == "paper":
-        return np.full((params.shape[1], layout.N_STATES), np.nan)
-    starts = rescaled_starts(nominal_limit_cycle(request, group), params)
+        return paper
+    try:
+        nominal = nominal_limit_cycle(request, group)
+    except NominalFailed as failure:
+        warnings.warn(f"{failure}; its members start from the paper's start instead",
+                      PopsimWarning, stacklevel=2)
+        return paper
+    starts = rescaled_starts(nominal, params)
     if request.start == "fitted":
         starts = fitted_starts(request, params, starts)
     return starts
 
 
-def build_members(request: CohortRequest) -> Members:
-    """All members, sampled up front from one generator seeded with the request's seed (so the
-    rows do not depend on chunking or threads). Body size comes from a second stream of the
-    same seed, so that it leaves the model parameters' draws as they are."""
+def sample_members(request: CohortRequest) -> Members:
+    """All members' parameters, sex and body size, sampled up front from one generator seeded
+    with the request's seed (so the rows do not depend on chunking or threads), and checked:
+    an InputError here comes before anything is written. Body size and the timing spread come
+    from further streams of the same seed, so that they leave the model parameters' draws as
+    they are. The starts are left NaN (start_members sets them)."""
     rng = np.random.default_rng(request.seed)
     body_rng, timing_rng = (np.random.default_rng(child) for child in
                             np.random.SeedSequence(request.seed).spawn(2))
@@ -397,12 +460,21 @@ def build_members(request: CohortRequest) -> Members:
         set_opening(params, name, rng, columns)
         group[columns] = name
     check_members(params)
-    starts = np.empty((total, layout.N_STATES))
-    for g, name in enumerate(groups):
+    return Members(params, np.full((total, layout.N_STATES), np.nan), group.astype(str), male,
+                   np.arange(total, dtype=np.int64), body)
+
+
+def start_members(request: CohortRequest, members: Members) -> Members:
+    """Every group's start states (group_starts), in place; returns ``members``."""
+    for g, name in enumerate(request.groups):
         columns = slice(g * request.n, (g + 1) * request.n)
-        starts[columns] = group_starts(request, name, params[:, columns])
-    return Members(params, starts, group.astype(str), male, np.arange(total, dtype=np.int64),
-                   body)
+        members.starts[columns] = group_starts(request, name, members.params[:, columns])
+    return members
+
+
+def build_members(request: CohortRequest) -> Members:
+    """The members of ``request``, sampled and started (sample_members, start_members)."""
+    return start_members(request, sample_members(request))
 
 
 @dataclass

@@ -20,7 +20,7 @@ import pyarrow.parquet as pq
 
 from popsim.errors import InputError
 from popsim.io import atomic_path
-from popsim.results import MANIFEST, ChunkStore, check_no_interrupted_run
+from popsim.results import MANIFEST, ChunkStore
 
 COMMON_METADATA = "_common_metadata"
 METADATA = "_metadata"
@@ -44,13 +44,14 @@ def check_output(out: Path, resume: bool) -> None:
     contacted for nothing."""
     out = Path(out)
     check_replaceable(out)
-    check_no_interrupted_run(out, resume)
+    DatasetStore.check_parts(out, resume)
 
 
 class DatasetStore(ChunkStore):
     """``OUT.parts/`` of a Dask run: partitions arrive as Parquet bytes from the workers."""
 
     layout = "dataset"
+    pattern = "part-*.parquet"
 
     def path(self, index: int) -> Path:
         return self.dir / f"part-{index:06d}.parquet"

@@ -1,8 +1,9 @@
 """Cohorts past one machine: partitions of members run on a Dask cluster, one Parquet dataset.
 
-The client samples every member (the same ``build_members`` as a local run, so the rows do not
-depend on where or in how many pieces they run), splits them into partitions of
-``request.chunk_size`` members and submits each partition with its slice of the members. A
+The client samples every member (the same ``sample_members`` and ``start_members`` as a local
+run, so the rows do not depend on where or in how many pieces they run), splits them into
+partitions of ``request.chunk_size`` members and submits each partition with its slice of the
+members. A
 worker runs the same Numba kernel on it and sends the rows back as Parquet bytes; the client
 saves each partition as it completes (popsim.dataset.DatasetStore). Dask reschedules the tasks
 of a lost worker; a partition's file is named by its index and written once, by the client, so
@@ -25,7 +26,7 @@ from typing import Iterator
 from urllib.parse import urlsplit
 
 from popsim import __version__
-from popsim.cohort import CohortRequest, Progress, build_members
+from popsim.cohort import CohortRequest, Members, Progress, start_members
 from popsim.dataset import DatasetStore, check_output
 from popsim.errors import InputError
 from popsim.results import output_metadata
@@ -166,23 +167,35 @@ def _unregister(client) -> None:
         client.unregister_worker_plugin(PLUGIN_NAME)
 
 
-def partition_bounds(request: CohortRequest) -> list[tuple[int, int]]:
-    return [(lo, min(lo + request.chunk_size, request.size))
-            for lo in range(0, request.size, request.chunk_size)]
+def prepare_dask_run(request: CohortRequest, out: Path, resume: bool) -> Members:
+    """popsim.runner.prepare_run for a dataset directory: every refusal before a cluster is
+    started or contacted, and before anything is created."""
+    from popsim.outputs import check_output_path, check_parquet_target
+    from popsim.runner import prepare_run
+    out = Path(out)
+    if out.is_file():  # a dataset replaces a file only where that file is popsim's Parquet
+        check_parquet_target(out)
+    else:
+        check_output_path(out, "out", (".parquet",), directory=True)
+    check_output(out, resume)
+    return prepare_run(request, out, resume, DatasetStore)
 
 
 def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
                 progress: Progress | None = None, command: str | None = None,
-                threads: int | None = None) -> Path:
+                threads: int | None = None, members: Members | None = None) -> Path:
     """Run ``request`` on the cluster of ``client`` into the dataset directory ``out``.
 
     Partitions saved by an interrupted run are kept and, with ``resume=True``, not computed
-    again. Returns ``out``."""
+    again. ``members``: those prepare_dask_run returned, if it was called first. Returns
+    ``out``."""
+    from popsim.outputs import OutputLock
     out = Path(out)
-    check_output(out, resume)
-    with _warm_workers(client):  # before anything is written: a cluster that cannot run
-        store = DatasetStore(out, request, resume)  # popsim leaves no trace
-        members = build_members(request)
+    if members is None:
+        members = prepare_dask_run(request, out, resume)
+    with _warm_workers(client), OutputLock(out, command):  # before anything is written: a
+        store = DatasetStore(out, request, resume)  # cluster that cannot run leaves no trace
+        start_members(request, members)
         _run_partitions(request, members, store, client, progress, command, threads)
     return out
 
@@ -191,8 +204,9 @@ def _run_partitions(request: CohortRequest, members, store: DatasetStore, client
                     progress: Progress | None, command: str | None, threads: int | None):
     from popsim.dask_worker import Partition, code_identity, run_partition, slice_members
 
-    bounds = partition_bounds(request)
-    done = store.done(len(bounds))
+    from popsim.runner import chunk_bounds
+    bounds = chunk_bounds(request)
+    done = store.done(bounds)
     metadata = output_metadata(request, command)
     progress = progress or Progress(request.size, quiet=True)
     waiting = deque(i for i in range(len(bounds)) if i not in done)

@@ -17,6 +17,10 @@ DEFAULT_RTOL = 1e-4   # the paper's setting
 DEFAULT_ATOL = 1e-6
 DEFAULT_RK4_STEP = 1e-4  # s
 MAX_STEPS_PER_BEAT = 200_000
+# Tolerances that can give a solution: below 1e-12 double precision cannot follow, above 0.1
+# a step's error is of the size of the state.
+RTOL_RANGE = (1e-12, 0.1)
+ATOL_RANGE = (1e-14, 1.0)
 
 
 @dataclass(frozen=True)
@@ -30,10 +34,11 @@ class SolverSettings:
     def __post_init__(self):
         if self.method not in METHODS:
             raise InputError("method", "one of " + ", ".join(METHODS), self.method)
-        if not (self.rtol > 0 and np.isfinite(self.rtol)):
-            raise InputError("rtol", "a number > 0", self.rtol)
-        if not (self.atol > 0 and np.isfinite(self.atol)):
-            raise InputError("atol", "a number > 0", self.atol)
+        if not (RTOL_RANGE[0] <= self.rtol <= RTOL_RANGE[1]):
+            raise InputError("rtol", "in [%g, %g]" % RTOL_RANGE, self.rtol)
+        if not (ATOL_RANGE[0] <= self.atol <= ATOL_RANGE[1]):
+            raise InputError("atol", "in [%g, %g] (in each state's unit)" % ATOL_RANGE,
+                             self.atol)
         if self.dt is not None and not (0 < self.dt <= 0.1):
             raise InputError("dt", "in (0, 0.1] s", self.dt)
         if self.max_steps_per_beat < 1:
@@ -50,9 +55,12 @@ class SolverSettings:
         return self.dt if self.dt is not None else DEFAULT_RK4_STEP
 
 
+BEATS_LIMIT = 10_000  # a member not steady after this many beats is not going to be
+
+
 def check_beats(beats: int, field: str = "beats") -> int:
-    if int(beats) != beats or beats < 2:
-        raise InputError(field, "an integer >= 2", beats)
+    if isinstance(beats, bool) or int(beats) != beats or not 2 <= beats <= BEATS_LIMIT:
+        raise InputError(field, f"an integer in [2, {BEATS_LIMIT}]", beats)
     return int(beats)
 
 

@@ -1,8 +1,8 @@
-"""Errors that reach the user as one line naming the field and what it allows."""
+"""Errors that reach the user as one line: bad input names the field and what it allows."""
 
 
 class InputError(ValueError):
-    """Bad input, found before any work starts."""
+    """Bad input, found before any work starts (the command line exits with 2)."""
 
     def __init__(self, field: str, allowed: str, got=None):
         self.field = field
@@ -10,3 +10,12 @@ class InputError(ValueError):
         self.got = got
         got_text = "" if got is None else f" (got {got!r})"
         super().__init__(f"{field} must be {allowed}{got_text}")
+
+
+class RunFailed(RuntimeError):
+    """A valid request whose run cannot give its result, for a reason worth one line (the
+    command line exits with 1)."""
+
+
+class PopsimWarning(UserWarning):
+    """Something a run did instead of what was asked, and why (printed as one line)."""

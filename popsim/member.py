@@ -11,10 +11,12 @@ import pyarrow.parquet as pq
 
 from kernels import layout
 from popsim.body import BODY_SIZE_NAMES
-from popsim.engine import SolverSettings, run_member_with_waveform, status_detail, status_name
+from popsim.engine import (
+    BEATS_LIMIT, SolverSettings, run_member_with_waveform, status_detail, status_name,
+)
 from popsim.errors import InputError
 from popsim.model import VALVE_MODELS
-from popsim.parameters import PARAMETER_NAMES
+from popsim.parameters import PARAMETER_NAMES, check_vector
 from popsim.results import START_PREFIX
 from popsim.simulate import SimulationResult, waveform_frame
 from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
@@ -43,7 +45,11 @@ def read_member(reference: str) -> tuple[dict, dict]:
     meta = parts[0].schema_arrow.metadata or {}
     if b"popsim.request" not in meta:
         raise InputError("member", "a popsim cohort file (no popsim.request metadata)", path)
-    fingerprint = json.loads(meta[b"popsim.request"])["fingerprint"]
+    try:
+        fingerprint = json.loads(meta[b"popsim.request"])["fingerprint"]
+    except (ValueError, KeyError, TypeError):
+        raise InputError("member", "a popsim cohort file (its popsim.request metadata is "
+                         "damaged)", path) from None
     for part in parts:
         if index < part.metadata.num_rows:
             return part.read().slice(index, 1).to_pylist()[0], fingerprint
@@ -51,15 +57,51 @@ def read_member(reference: str) -> tuple[dict, dict]:
     raise AssertionError("unreachable: index checked against the row count")
 
 
+def member_inputs(row: dict, fingerprint: dict, reference: str):
+    """(parameters, start, valve code, settings) of a cohort row, checked as a cohort checks
+    its members: an error naming the row's file where a column is missing or a value is out
+    of range."""
+    needed = [*PARAMETER_NAMES, *(START_PREFIX + name for name in layout.STATE_NAMES),
+              "valve_model"]
+    missing = [name for name in needed if name not in row]
+    if missing:
+        raise InputError("member", f"a row of a popsim cohort file (column {missing[0]} is "
+                         f"missing, {len(missing)} in all)", reference)
+    if row["valve_model"] not in VALVE_MODELS:
+        raise InputError("member", "a row whose valve_model is one of " + ", ".join(
+            VALVE_MODELS), row["valve_model"])
+    try:
+        vector = np.array([row[name] for name in PARAMETER_NAMES], dtype=np.float64)
+        start = np.array([row[START_PREFIX + name] for name in layout.STATE_NAMES],
+                         dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("member", "a row whose parameters and start are numbers",
+                         reference) from None
+    try:
+        check_vector(vector)
+        settings = SolverSettings(**fingerprint["settings"])
+        beats_max = int(fingerprint["max_beats"])
+        beats_min = int(fingerprint["min_beats"])
+        steady_tol = float(fingerprint["steady_tol"])
+    except InputError as err:
+        raise InputError("member", f"a row a cohort could have made ({err})",
+                         reference) from None
+    except (KeyError, TypeError, ValueError) as err:
+        raise InputError("member", f"a cohort file with its request's settings ({err!r} in "
+                         "popsim.request)", reference) from None
+    if not (2 <= beats_min <= beats_max <= BEATS_LIMIT and 0 <= steady_tol < 1):
+        raise InputError("member", "a cohort file with its request's settings (beats or "
+                         "steady tolerance out of range in popsim.request)", reference)
+    return vector, start, VALVE_MODELS[row["valve_model"]], settings, \
+        (beats_min, beats_max, steady_tol)
+
+
 def simulate_member_row(reference: str, waveform: bool = False) -> SimulationResult:
     row, fingerprint = read_member(reference)
-    vector = np.array([row[name] for name in PARAMETER_NAMES], dtype=np.float64)
-    start = np.array([row[START_PREFIX + name] for name in layout.STATE_NAMES], dtype=np.float64)
-    code = VALVE_MODELS[row["valve_model"]]
-    settings = SolverSettings(**fingerprint["settings"])
-    out = run_member_with_waveform(vector, code, settings, fingerprint["max_beats"],
-                                   start=start, steady_tol=fingerprint["steady_tol"],
-                                   beats_min=fingerprint["min_beats"])
+    vector, start, code, settings, (beats_min, beats_max, steady_tol) = member_inputs(
+        row, fingerprint, reference)
+    out = run_member_with_waveform(vector, code, settings, beats_max, start=start,
+                                   steady_tol=steady_tol, beats_min=beats_min)
     result = SimulationResult(
         valve=row["valve_model"],
         summary=dict(zip(SUMMARY_NAMES, map(float, out["summaries"][0]))),
@@ -67,7 +109,7 @@ def simulate_member_row(reference: str, waveform: bool = False) -> SimulationRes
         counters=dict(zip(COUNTER_NAMES, map(int, out["counters"][0]))),
         status=status_name(out["status"][0]), status_detail=status_detail(out["status"][0]),
         beats=int(out["beats"][0]), beat_to_beat_change=float(out["change"][0]),
-        parameters=vector,
+        parameters=vector, beats_asked=beats_max,
         body={name: float(row[name]) for name in BODY_SIZE_NAMES if row.get(name) is not None})
     if waveform:
         result.waveform = waveform_frame(out["wave"], vector, code)

@@ -11,6 +11,9 @@ from popsim.errors import InputError
 from popsim.parameters import PARAMETER_INDEX, PARAMETERS, check_vector, default_vector
 
 VALVE_MODELS = {"M1": layout.M1, "M2": layout.M2, "M3": layout.M3}
+# The aortic opening, which a cohort's grade, case or area sets (set_aortic_opening): a cohort
+# refuses them as --set or as a definition's parameters rather than drop them.
+OPENING_PARAMETERS = ("ar_max_ao", "theta_max_ao")
 STATE_NAMES = layout.STATE_NAMES
 
 # Table cases of the paper: description, valve area [cm^2], Ar_max,AO (M1), theta_max,AO [deg].
@@ -58,11 +61,14 @@ def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
     """Make the aortic valve open to area_cm2 = A_base A_r: A_r for M1, theta_max for M2/M3."""
     d_base = float(vector[PARAMETER_INDEX["d_base_ao"]])
     a_base = base_area_cm2(d_base)
-    if not (0.0 < area_cm2 <= a_base * (1 + 1e-12)):
-        raise InputError("area", f"in (0, {a_base:.4g}] cm2 (A_base of a {d_base:g} mm valve)",
-                         area_cm2)
-    ratio = min(area_cm2 / a_base, 1.0)
     theta_ref = float(vector[PARAMETER_INDEX["theta_reference"]])
+    theta_min = float(vector[PARAMETER_INDEX["theta_min_ao"]])
+    a_closed = a_base * area_ratio_of_angle(theta_min, theta_ref)
+    if not (a_closed < area_cm2 <= a_base * (1 + 1e-12)):
+        raise InputError("area", f"in ({a_closed:.2g}, {a_base:.4g}] cm2 (above the area of "
+                         f"the closed stop theta_min_ao = {theta_min:g} deg, at most A_base of "
+                         f"a {d_base:g} mm valve)", area_cm2)
+    ratio = min(area_cm2 / a_base, 1.0)
     vector[PARAMETER_INDEX["ar_max_ao"]] = ratio
     vector[PARAMETER_INDEX["theta_max_ao"]] = angle_of_area_ratio(ratio, theta_ref)
 

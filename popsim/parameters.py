@@ -35,13 +35,23 @@ class Parameter:
     high: float = INF         # inclusive
     low_inclusive: bool = False
 
+    @property
+    def range_text(self) -> str:
+        """The allowed range as an interval, e.g. "(0, 90] deg" or "(0, inf) mmHg/mL"."""
+        low = "(-inf" if self.low == -INF else ("[" if self.low_inclusive else "(") + \
+            f"{self.low:g}"
+        high = "inf)" if self.high == INF else f"{self.high:g}]"
+        return f"{low}, {high} {self.unit}"
+
+    def allows(self, value) -> np.ndarray:
+        """Which of ``value`` (a number or an array) lie in the allowed range."""
+        value = np.asarray(value, dtype=float)
+        return np.isfinite(value) & (value <= self.high) & (
+            (value >= self.low) if self.low_inclusive else (value > self.low))
+
     def check(self, value: float) -> None:
-        ok = math.isfinite(value) and value <= self.high and (
-            value >= self.low if self.low_inclusive else value > self.low)
-        if not ok:
-            bracket = "[" if self.low_inclusive else "("
-            raise InputError(self.name, f"in {bracket}{self.low:g}, {self.high:g}] {self.unit}",
-                             value)
+        if not self.allows(value):
+            raise InputError(self.name, f"in {self.range_text}", value)
 
 
 def _p(name, value, unit, source, description, low=0.0, high=INF, low_inclusive=False):

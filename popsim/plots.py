@@ -26,6 +26,15 @@ def _check_out(out: Path) -> Path:
     return out
 
 
+def ok_members(frame: pd.DataFrame) -> pd.DataFrame:
+    """The rows with status ok; an error naming the results where there are none to draw."""
+    ok = frame[frame.status == "ok"]
+    if ok.empty:
+        raise InputError("RESULTS", "a results table with at least one member of status ok "
+                         f"({len(frame)} rows, none ok)")
+    return ok
+
+
 def _save(fig, out: Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=150, bbox_inches="tight")
@@ -71,8 +80,8 @@ def gradient_vs_area(frame: pd.DataFrame, out: Path, title: str = "",
     peak jet velocity against opening area: members (coloured by the values of ``color_by``,
     e.g. flow_gradient_class), median and 5-95% band, guideline thresholds."""
     out = _check_out(out)
+    ok = ok_members(frame)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
-    ok = frame[frame.status == "ok"]
     panels = (("ao_mean_gradient_mmhg", "catheter mean gradient [mmHg]", "mean_gradient"),
               ("ao_peak_velocity_m_s", "Doppler peak jet velocity [m/s]", "peak_velocity"))
     if "doppler_mean_gradient_mmhg" in ok:
@@ -105,7 +114,7 @@ def distributions(frame: pd.DataFrame, out: Path) -> Path:
     """Per-grade (or per-area) box plots of mean gradient, peak velocity, stroke volume and
     cardiac output."""
     out = _check_out(out)
-    ok = frame[frame.status == "ok"]
+    ok = ok_members(frame)
     order = [g for g in GRADES if g in set(ok.grade)] or sorted(set(ok.grade))
     panels = (("ao_mean_gradient_mmhg", "mean gradient [mmHg]"),
               ("ao_peak_velocity_m_s", "Doppler peak jet velocity [m/s]"),

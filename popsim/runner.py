@@ -1,34 +1,59 @@
-"""Run a cohort request to its Parquet file, chunk by chunk, resumable."""
+"""Run a cohort request to its Parquet file, chunk by chunk, resumable, one writer at a time."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from popsim.cohort import CohortRequest, Progress, build_members, run_chunk
+from popsim.cohort import (
+    CohortRequest, Members, Progress, run_chunk, sample_members, start_members,
+)
+from popsim.outputs import OutputLock, check_parquet_target, check_unlocked
 from popsim.results import ChunkStore, chunk_table, output_metadata
 
 
+def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:
+    """(first, past-last) member of every chunk (or Dask partition)."""
+    return [(lo, min(lo + request.chunk_size, request.size))
+            for lo in range(0, request.size, request.chunk_size)]
+
+
+def prepare_run(request: CohortRequest, out: Path, resume: bool,
+                store: type[ChunkStore] = ChunkStore) -> Members:
+    """Everything that can refuse a run, before anything is created: the output path, its
+    lock, an interrupted run in ``OUT.parts/`` and the members' parameters (sampled here,
+    started later). Raises InputError; returns the sampled members."""
+    out = Path(out)
+    if store.layout == "file":
+        check_parquet_target(out)
+    check_unlocked(out)
+    store.check(out, request, resume)
+    return sample_members(request)
+
+
 def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
-                   progress: Progress | None = None, command: str | None = None) -> Path:
+                   progress: Progress | None = None, command: str | None = None,
+                   members: Members | None = None) -> Path:
     """Sample the cohort, integrate the chunks not yet saved, and write ``out``.
 
     Every chunk is saved as it finishes; an interrupted run (Ctrl-C, a kill, a crash) keeps
-    them, and ``resume=True`` computes only the missing ones. Returns ``out``."""
+    them, and ``resume=True`` computes only the missing ones. ``members`` are those
+    prepare_run returned, if it was called first. Returns ``out``."""
     out = Path(out)
-    store = ChunkStore(out, request, resume)
-    members = build_members(request)
-    total = request.size
-    bounds = [(lo, min(lo + request.chunk_size, total))
-              for lo in range(0, total, request.chunk_size)]
-    done = store.done(len(bounds))
-    progress = progress or Progress(total, quiet=True)
-    progress.begin(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in done))
-    for index, (lo, hi) in enumerate(bounds):
-        if index in done:
-            continue
-        result = run_chunk(request, members, lo, hi)
-        store.save(index, chunk_table(request, members, lo, hi, result))
-        progress.update(hi - lo)
-    progress.update(0, final=True)
-    store.finish(len(bounds), output_metadata(request, command))
+    if members is None:
+        members = prepare_run(request, out, resume)
+    with OutputLock(out, command):
+        store = ChunkStore(out, request, resume)
+        bounds = chunk_bounds(request)
+        done = store.done(bounds)
+        start_members(request, members)
+        progress = progress or Progress(request.size, quiet=True)
+        progress.begin(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in done))
+        for index, (lo, hi) in enumerate(bounds):
+            if index in done:
+                continue
+            result = run_chunk(request, members, lo, hi)
+            store.save(index, chunk_table(request, members, lo, hi, result))
+            progress.update(hi - lo)
+        progress.update(0, final=True)
+        store.finish(len(bounds), output_metadata(request, command))
     return out

@@ -21,7 +21,7 @@ from popsim.cohort import (
     CohortRequest, Members, check_members, group_starts, run_chunk, set_activation_timing,
     set_opening,
 )
-from popsim.errors import InputError
+from popsim.errors import InputError, RunFailed
 from popsim.parameters import PARAMETER_INDEX, default_vector
 from popsim.summaries import SUMMARY_NAMES
 
@@ -55,21 +55,26 @@ def problem_from_spec(spec: CohortSpec, names: list[str] | None = None) -> dict:
     return {"num_vars": len(chosen), "names": chosen, "bounds": bounds}
 
 
+MAX_BASE_SAMPLES = 2**16  # N (D + 2) members: 1.1 million for the default definition's 15
+
+
 def sobol_indices(problem: dict, evaluate: Callable[[np.ndarray], dict[str, np.ndarray]],
                   base_samples: int, seed: int = 0) -> pd.DataFrame:
     """First-order and total Sobol indices with 95% confidence intervals of every output that
     ``evaluate`` returns for the Saltelli points X [point, variable]. One row per output and
     parameter: S1, S1_conf, ST, ST_conf."""
-    if base_samples < 2 or base_samples & (base_samples - 1):
-        raise InputError("samples", "a power of two >= 2 (Sobol sequences)", base_samples)
+    if not 2 <= base_samples <= MAX_BASE_SAMPLES or base_samples & (base_samples - 1):
+        raise InputError("samples", f"a power of two in [2, {MAX_BASE_SAMPLES}] (Sobol "
+                         "sequences)", base_samples)
     points = sobol_sample.sample(problem, base_samples, calc_second_order=False, seed=seed)
     outputs = evaluate(points)
     rows = []
     for output, values in outputs.items():
         values = np.asarray(values, dtype=float)
         if not np.all(np.isfinite(values)):
-            raise RuntimeError(f"{output}: {np.sum(~np.isfinite(values))} Saltelli points gave "
-                               "no value (failed members); cannot estimate indices")
+            raise RunFailed(f"{output}: {np.sum(~np.isfinite(values))} of {values.size} "
+                            "Saltelli points gave no value (failed members), so no Sobol "
+                            "index can be estimated; narrow the ranges of --spec")
         result = sobol_analyze.analyze(problem, values, calc_second_order=False, seed=seed)
         for i, name in enumerate(problem["names"]):
             rows.append({"output": output, "parameter": name, "S1": result["S1"][i],

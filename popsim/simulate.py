@@ -33,6 +33,7 @@ class SimulationResult:
     parameters: np.ndarray
     waveform: pd.DataFrame | None = field(default=None, repr=False)
     body: dict[str, float] = field(default_factory=dict)  # a cohort member's body size
+    beats_asked: int = 0               # the beats asked for (more than ``beats`` if it failed)
 
     @cached_property
     def echo(self) -> dict:
@@ -82,6 +83,7 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
         beats=int(out["beats"][0]),
         beat_to_beat_change=float(out["change"][0]),
         parameters=vector,
+        beats_asked=beats,
     )
     if waveform:
         result.waveform = waveform_frame(out["wave"], vector, code)

@@ -194,7 +194,7 @@ def test_sobol_plot(tmp_path):
     ("missing_column", ["analyze"], "RESULTS"),
     ("garbage", ["analyze"], "RESULTS"),
     ("missing_column", ["plot", "gradient-area"], "RESULTS"),
-    (None, ["plot", "nonsense"], "kind"),
+    (None, ["plot", "nonsense"], "KIND"),
     (None, ["sweep", "--areas", "a:b"], "--areas"),
     (None, ["sweep", "--areas", "0.5,9"], "--areas"),
     (None, ["sensitivity", "--grade", "awful"], "--grade"),

@@ -1,0 +1,156 @@
+"""Where popsim writes: checked before any work starts, and held by one writer at a time.
+
+``check_output_path`` finds what would make a write fail at the end (a directory where a file
+goes, a folder that cannot be created or written, an existing file popsim would destroy that is
+not of the kind it writes) while nothing has been created yet. ``OutputLock`` is the lock file
+``OUT.lock`` beside a cohort's output: created exclusively, holding the writer's pid and host,
+removed at the end; a second writer is refused by name, and a lock whose process is gone on
+this host is taken over with a warning.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+import warnings
+from pathlib import Path
+
+from popsim.errors import InputError, PopsimWarning
+
+PARQUET_MAGIC = b"PAR1"
+LOCK_SUFFIX = ".lock"
+
+
+def nearest_existing(path: Path) -> Path:
+    """``path`` or the closest of its ancestors that exists."""
+    path = Path(os.path.abspath(path))
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None = None,
+                      directory: bool = False) -> Path:
+    """Refuse ``path`` now if writing it later would fail or destroy something: the wrong
+    suffix, a directory where a file goes (or a file where a directory goes), a parent that is
+    not a directory, a place this process may not write. Creates nothing."""
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise InputError(field, "a path ending in " + " or ".join(suffixes), str(path))
+    if path.exists():
+        if path.is_dir() and not directory:
+            raise InputError(field, "a file path (it is a directory)", str(path))
+        if directory and not path.is_dir():
+            raise InputError(field, "a new path or an earlier popsim dataset directory (it "
+                             "is a file)", str(path))
+        if not os.access(path, os.W_OK):
+            raise InputError(field, "a path this user may write (it is read-only)", str(path))
+        folder = Path(os.path.abspath(path)).parent
+    else:
+        folder = nearest_existing(path.parent)
+        if not folder.is_dir():
+            raise InputError(field, f"a path under a directory ({folder} is a file)", str(path))
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(field, f"a path in a directory this user may write ({folder} is not "
+                         "writable)", str(path))
+    return path
+
+
+def check_parquet_target(path: Path, field: str = "out") -> Path:
+    """A Parquet output: check_output_path, and an existing file must itself be Parquet (popsim
+    replaces its own results, never another kind of file)."""
+    check_output_path(path, field, (".parquet",))
+    if path.is_file() and path.stat().st_size > 0:
+        with open(path, "rb") as handle:
+            if handle.read(4) != PARQUET_MAGIC:
+                raise InputError(field, "a new path or an existing Parquet file (this file is "
+                                 "not Parquet; move it away first)", str(path))
+    return path
+
+
+def lock_path(out: Path) -> Path:
+    out = Path(out)
+    return out.with_name(out.name + LOCK_SUFFIX)
+
+
+def _holder(lock: Path) -> dict | None:
+    try:
+        holder = json.loads(lock.read_text())
+        return holder if isinstance(holder, dict) else {}
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return {}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # a process of another user
+        return True
+    return True
+
+
+def _is_stale(holder: dict) -> bool:
+    """A lock of a process that no longer runs on this host."""
+    pid = holder.get("pid")
+    return holder.get("host") == socket.gethostname() and isinstance(pid, int) \
+        and pid != os.getpid() and not _alive(pid)
+
+
+def _refusal(out: Path, lock: Path, holder: dict) -> InputError:
+    since = holder.get("started", "?")
+    who = f"popsim pid {holder.get('pid', '?')} on {holder.get('host', '?')} since {since}"
+    return InputError("out", f"free of other writers: {out} is being written by {who} "
+                      f"({lock}; remove that file if the run has ended)", str(out))
+
+
+def check_unlocked(out: Path) -> None:
+    """Refuse now if another live process holds ``out``'s lock."""
+    lock = lock_path(out)
+    holder = _holder(lock)
+    if holder is not None and not _is_stale(holder):
+        raise _refusal(Path(out), lock, holder)
+
+
+class OutputLock:
+    """``with OutputLock(out):`` this process is the only writer of ``out`` in the block."""
+
+    def __init__(self, out: Path, command: str | None = None):
+        self.out = Path(out)
+        self.path = lock_path(self.out)
+        self.command = command
+        self._held = False
+
+    def __enter__(self) -> "OutputLock":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        record = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                             "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+                             "command": self.command})
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            except FileExistsError:
+                holder = _holder(self.path) or {}
+                if not _is_stale(holder):
+                    raise _refusal(self.out, self.path, holder) from None
+                warnings.warn(f"took over the stale lock {self.path} of pid {holder['pid']}, "
+                              "which no longer runs", PopsimWarning, stacklevel=2)
+                self.path.unlink(missing_ok=True)
+                continue
+            with os.fdopen(fd, "w") as handle:
+                handle.write(record)
+            self._held = True
+            return self
+        raise _refusal(self.out, self.path, _holder(self.path) or {})
+
+    def __exit__(self, *exc) -> None:
+        if self._held:
+            holder = _holder(self.path)
+            if holder and holder.get("pid") == os.getpid():
+                self.path.unlink(missing_ok=True)
+            self._held = False

@@ -1,0 +1,283 @@
+"""Fuzzing the command line and the cohort-definition parser (hypothesis).
+
+Every outcome must be a normal run or one line on stderr with exit code 2, and a refusal leaves
+no file or directory behind. The "ci" profile (tests/conftest.py) runs a bounded, derandomised
+number of examples; the "long" one 10,000 of each, by hand:
+
+    POPSIM_FUZZ=long python -m pytest -q tests/test_fuzz.py
+
+Values are drawn so that a request that is valid stays small (1-3 members; --n is always
+given, its default is 10,000): the junk they are mixed with is out of range, malformed or huge,
+never a large valid request.
+"""
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import pyarrow.parquet as pq
+from helpers import run_cli
+from hypothesis import given
+from hypothesis import strategies as st
+
+from cohorts.grades import GRADES
+from cohorts.spec import DEFAULT_SPEC, parse_spec
+from popsim.cohort import CohortRequest, sample_members
+from popsim.errors import InputError
+from popsim.parameters import PARAMETER_NAMES, PARAMETERS
+
+JUNK_TEXT = st.sampled_from(["", " ", "x", "nan", "inf", "-inf", "1e309", "0x10", "1_0", "1,5",
+                             "--", "🫀", "1e-400", "True"])
+HUGE = st.sampled_from(["99999999999999999999", "1000000000000", str(2**63), str(-2**63)])
+
+
+def junk_integer(valid_low: int, valid_high: int):
+    """Integers valid in [valid_low, valid_high] and anything but a larger valid one."""
+    return st.one_of(st.integers(valid_low, valid_high).map(str),
+                     st.integers(-10**6, valid_low - 1).map(str), HUGE, JUNK_TEXT,
+                     st.floats(allow_nan=True).map(repr))
+
+
+def junk_float(valid: list[str]):
+    return st.one_of(st.sampled_from(valid), st.floats(allow_nan=True, allow_infinity=True)
+                     .filter(lambda x: not (1e-6 <= abs(x) <= 1)).map(repr), JUNK_TEXT, HUGE)
+
+
+def set_value(name: str):
+    nominal = PARAMETERS[name].value
+    return st.one_of(st.sampled_from([0.5, 1.0, 2.0]).map(lambda f: repr(f * nominal)),
+                     st.sampled_from(["-1", "0", "-1e4", "1e308", "inf", "nan", "x", ""]))
+
+
+SETS = st.lists(st.one_of(
+    st.sampled_from(PARAMETER_NAMES).flatmap(lambda n: set_value(n).map(lambda v: f"{n}={v}")),
+    st.sampled_from(["nothing=1", "=1", "lv_es", "lv_es==1", "lv_es=1=2"])), max_size=2)
+
+
+def option(name: str, values):
+    return st.one_of(st.just([]), values.map(lambda v: [name, v]))
+
+
+def flatten(parts) -> list[str]:
+    return [item for part in parts for item in part]
+
+
+OUT = st.sampled_from(["a.parquet", "a.csv", "sub/a.parquet", "a.parquet/b.parquet", "",
+                       ".parquet", "exists.parquet", "notes.parquet", "folder.parquet"])
+
+COMMON = [
+    option("--valve", st.sampled_from(["M1", "M2", "M3", "m3", "M4", ""])),
+    option("--seed", junk_integer(0, 5)),
+    option("--max-beats", junk_integer(2, 3)),
+    option("--steady-tol", junk_float(["1e-3", "0.5"])),
+    option("--rtol", junk_float(["1e-5", "1e-3"])),
+    option("--atol", junk_float(["1e-7", "1e-3"])),
+    option("--start", st.sampled_from(["paper", "limit-cycle", "fitted", "x"])),
+    option("--chunk-size", junk_integer(1, 4)),
+    option("--threads", junk_integer(1, 2)),
+    option("--scheduler", st.sampled_from(["local", "x"])),
+    SETS.map(lambda pairs: flatten(["--set", p] for p in pairs)),
+    option("--out", OUT),
+    st.just(["--quiet"]),
+]
+COHORT = st.tuples(st.just(["cohort"]), junk_integer(1, 3).map(lambda n: ["--n", n]),
+                   option("--grade", st.sampled_from([*GRADES, "all", "x", ""])),
+                   option("--case", junk_integer(1, 5)), *COMMON).map(flatten)
+SWEEP = st.tuples(st.just(["sweep"]), junk_integer(1, 2).map(lambda n: ["--n", n]),
+                  option("--areas", st.one_of(
+                      st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1,
+                               max_size=2).map(lambda xs: ",".join(map(repr, xs))),
+                      st.sampled_from(["0.8", "0.5:1.0:2", "0.5:1:0", "1:2:1e12",
+                                       "0.4:2.0:99999999999", "a:b:c", ",", ""]))),
+                  *COMMON).map(flatten)
+SIMULATE = st.tuples(st.just(["simulate"]),
+                     option("--case", junk_integer(1, 5)),
+                     option("--area", junk_float(["0.8", "1.5"])),
+                     option("--beats", junk_integer(2, 3)),
+                     option("--method", st.sampled_from(["tsit5", "rk4", "euler"])),
+                     option("--dt", junk_float(["1e-3"])),
+                     option("--valve", st.sampled_from(["M1", "M2", "M3", "M9"])),
+                     SETS.map(lambda pairs: flatten(["--set", p] for p in pairs)),
+                     st.sampled_from([[], ["--json"]]),
+                     option("--waveform", OUT)).map(flatten)
+
+
+def prepare(folder: Path) -> None:
+    """Things a user's folder holds: results, a note, a directory, a file in the way."""
+    (folder / "notes.parquet").write_text("not parquet")
+    (folder / "folder.parquet").mkdir()
+    (folder / "sub").write_text("a file where a directory is expected")
+    with open(folder / "exists.parquet", "wb") as handle:
+        handle.write(b"PAR1")
+
+
+def listing(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+def check_outcome(args: list[str]) -> None:
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        prepare(folder)
+        before = listing(folder)
+        code, stdout, stderr = run_cli(args, cwd=folder)
+        lines = stderr.strip().splitlines()
+        if code == 2:
+            assert len(lines) == 1 and lines[0].startswith("popsim: error: "), (args, stderr)
+            assert listing(folder) == before, (args, "a refusal left files behind")
+            return
+        assert code == 0, (args, code, stderr)
+        assert not any(line.startswith("popsim: error") for line in lines), (args, stderr)
+        after = set(listing(folder)) - set(before)
+        assert not [p for p in after if p.endswith((".lock", ".parts", ".partial"))], after
+        if args[0] == "simulate":
+            if "--json" in args:
+                json.loads(stdout)  # strict JSON: no NaN, no Infinity
+            return
+        written = [p for p in after if p.endswith(".parquet") and "/" not in p] or \
+            [p for p in after if p.endswith(".parquet")]
+        assert written, (args, after)
+        assert pq.read_metadata(folder / written[0]).num_rows >= 1
+
+
+@given(COHORT)
+def test_fuzz_cohort_command(args):
+    check_outcome(args)
+
+
+@given(SWEEP)
+def test_fuzz_sweep_command(args):
+    check_outcome(args)
+
+
+@given(SIMULATE)
+def test_fuzz_simulate_command(args):
+    check_outcome(args)
+
+
+# ---------------------------------------------------------------- cohort definitions
+
+SCALAR = st.one_of(st.integers(-10**20, 10**20), st.floats(allow_nan=True, allow_infinity=True),
+                   st.booleans(), st.text(max_size=6),
+                   st.sampled_from(["normal", "lognormal", "uniform", "d_base_ao"]))
+VALUE = st.one_of(SCALAR, st.fixed_dictionaries({"female": SCALAR, "male": SCALAR}),
+                  st.lists(SCALAR, max_size=2))
+ENTRY_KEYS = ["distribution", "mean", "sd", "low", "high", "relative_to", "source", "unit", "x"]
+
+
+def plausible_entry(name: str):
+    """An entry near the parameter's nominal value: often valid, sometimes just not."""
+    nominal = PARAMETERS[name].value or 1.0
+    factor = st.floats(0.0, 3.0)
+    return st.fixed_dictionaries(
+        {"distribution": st.sampled_from(["normal", "lognormal", "uniform"])},
+        optional={"mean": factor.map(lambda f: f * nominal),
+                  "sd": st.floats(0.0, 0.5).map(lambda f: f * abs(nominal)),
+                  "low": factor.map(lambda f: 0.5 * f * nominal),
+                  "high": factor.map(lambda f: 1.5 * f * nominal),
+                  "relative_to": st.sampled_from(["d_base_ao", "lv_es", name])})
+
+
+def entry_for(name: str):
+    return st.one_of(plausible_entry(name) if name in PARAMETERS else st.just({}),
+                     st.dictionaries(st.sampled_from(ENTRY_KEYS), VALUE, max_size=5), SCALAR)
+
+
+PARAMETER_TABLES = st.dictionaries(
+    st.sampled_from([*PARAMETER_NAMES, "nothing"]), st.just(None), max_size=4).flatmap(
+    lambda names: st.fixed_dictionaries({n: entry_for(n) for n in names}))
+DOCUMENT = st.fixed_dictionaries({}, optional={
+    "cohort": st.one_of(st.dictionaries(st.sampled_from(["name", "description", "male_fraction",
+                                                         "x"]), SCALAR, max_size=3), SCALAR),
+    "parameters": st.one_of(PARAMETER_TABLES, SCALAR),
+    "body": st.dictionaries(st.sampled_from(["height_cm", "bmi_kg_m2", "weight_kg", "x"]),
+                            st.dictionaries(st.sampled_from(ENTRY_KEYS), VALUE, max_size=5),
+                            max_size=2),
+    "timing": st.dictionaries(st.sampled_from(["ejection_time_ms", "ejection_share",
+                                               "relaxation_fraction", "x"]),
+                              st.dictionaries(st.sampled_from(["intercept", "slope", "sd",
+                                                               "at_60_bpm", "slope_per_bpm",
+                                                               "value"]), VALUE, max_size=3),
+                              max_size=3),
+    "extra": SCALAR,
+})
+
+
+def toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") \
+            if math.isinf(value) else repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(v)}" for k, v in value.items()) \
+            + "}"
+    return "[" + ", ".join(toml_value(v) for v in value) + "]"
+
+
+def toml_document(document: dict) -> str:
+    """A TOML text of ``document``: tables of tables as [top.name] sections."""
+    lines = [f"{json.dumps(k)} = {toml_value(v)}" for k, v in document.items()
+             if not isinstance(v, dict)]
+    for key, table in document.items():
+        if not isinstance(table, dict):
+            continue
+        lines.append(f"[{key}]")
+        lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in table.items()
+                  if not isinstance(v, dict)]
+        for name, entry in table.items():
+            if isinstance(entry, dict):
+                lines.append(f"[{key}.{json.dumps(name)}]")
+                lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in entry.items()]
+    return "\n".join(lines) + "\n"
+
+
+DEFAULT_LINES = DEFAULT_SPEC.read_text().splitlines()
+
+
+@st.composite
+def mutated_default(draw) -> str:
+    """The default definition with lines dropped and values replaced."""
+    lines = list(DEFAULT_LINES)
+    for _ in range(draw(st.integers(1, 4))):
+        index = draw(st.integers(0, len(lines) - 1))
+        if draw(st.booleans()) and "=" in lines[index]:
+            key = lines[index].split("=")[0]
+            lines[index] = f"{key}= {toml_value(draw(VALUE))}"
+        else:
+            del lines[index]
+    return "\n".join(lines)
+
+
+def check_definition(text: str) -> None:
+    """Parsing and sampling either work, with every member in range, or say why in an
+    InputError; nothing else may escape."""
+    try:
+        spec = parse_spec(text, "fuzz.toml")
+        for kind in (dict(grade="all"), dict(areas=(0.8,), grade=None)):
+            members = sample_members(CohortRequest(n=3, spec=spec, start="paper", **kind))
+            assert members.params.shape[1] == 3 * (len(GRADES) if "areas" not in kind else 1)
+    except InputError as err:
+        assert str(err).strip() and "\n" not in str(err)
+
+
+@given(DOCUMENT.map(toml_document))
+def test_fuzz_definition_documents(text):
+    check_definition(text)
+
+
+@given(mutated_default())
+def test_fuzz_mutated_default_definition(text):
+    check_definition(text)
+
+
+def test_the_fuzz_profiles_are_registered():
+    from hypothesis import settings
+    assert settings.get_profile("long").max_examples >= 10_000
+    assert os.environ.get("POPSIM_FUZZ", "ci") in ("ci", "long")

@@ -1,0 +1,289 @@
+"""Reliability: a refused request leaves nothing behind, one writer per output, a damaged
+partial run is named, impossible states fail their member, and no input gives a traceback."""
+
+import json
+import os
+import socket
+import stat
+import warnings
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+from helpers import run_cli
+
+from cohorts.spec import parse_spec
+from popsim.cohort import CohortRequest, build_members, sample_members
+from popsim.errors import InputError, PopsimWarning
+from popsim.outputs import OutputLock, check_unlocked, lock_path
+from popsim.results import parts_directory
+from popsim.runner import run_to_parquet
+
+
+def refused(tmp_path, *args):
+    """Run ``popsim ARGS`` in tmp_path; assert one error line, exit 2 and no file created."""
+    before = sorted(os.listdir(tmp_path))
+    code, out, err = run_cli(args, cwd=tmp_path)
+    lines = err.strip().splitlines()
+    assert code == 2, (code, err)
+    assert len(lines) == 1 and lines[0].startswith("popsim: error: "), err
+    assert sorted(os.listdir(tmp_path)) == before, "a refused run left files behind"
+    return lines[0]
+
+
+@pytest.mark.parametrize("args, names", [
+    (["cohort", "--n", "20", "--set", "theta_max_ao=20"], "theta_max_ao"),
+    (["cohort", "--n", "20", "--valve", "M1", "--set", "ar_max_ao=0.05"], "ar_max_ao"),
+    (["cohort", "--n", "20", "--set", "d_base_ao=10"], "d_base_ao"),
+    (["sweep", "--areas", "4.5", "--n", "5"], "--areas"),
+    (["cohort", "--n", "1000000000000"], "--n"),
+    (["cohort", "--max-beats", "99999999999999999999"], "--max-beats"),
+    (["cohort", "--rtol", "1e300"], "--rtol"),
+    (["sweep", "--areas", "0.4:2:100000000000"], "--areas"),
+    (["simulate", "--beats", "99999999999999"], "--beats"),
+    (["simulate", "--area", "1e-300"], "--area"),
+    (["sensitivity", "--area", "0"], "--area"),
+    (["plot", "gradient-area"], "RESULTS"),
+    (["plot", "nothing"], "KIND"),
+])
+def test_a_refused_request_names_its_field_and_writes_nothing(tmp_path, args, names):
+    if args[0] in ("cohort", "sweep"):
+        args = [*args, "--out", "x.parquet"]
+    assert names in refused(tmp_path, *args)
+
+
+@pytest.mark.parametrize("entry, field", [
+    ("[parameters.theta_max_ao]\ndistribution = 'uniform'\nlow = 40\nhigh = 50", "theta_max_ao"),
+    ("[parameters.lv_es]\ndistribution = 'normal'\nmean = 2.5\nsd = inf", "lv_es.sd"),
+    ("[parameters.lv_es]\ndistribution = 'normal'\nmean = 2.5\nsd = 1e-9\nlow = 2.5\n"
+     "high = 2.5", "lv_es"),
+    ("[parameters.d_sinus_ao]\ndistribution = 'uniform'\nlow = 0.5\nhigh = 0.5\n"
+     "relative_to = 'd_base_ao'", "d_sinus_ao"),
+    ("[parameters.t1_fraction]\ndistribution = 'uniform'\nlow = 0.5\nhigh = 0.6\n"
+     "[parameters.t2_fraction]\ndistribution = 'uniform'\nlow = 0.3\nhigh = 0.4", "t1_fraction"),
+    ("[parameters.theta_min_ao]\ndistribution = 'uniform'\nlow = 60\nhigh = 89", "theta_min_ao"),
+    ("cohort = 5", "[cohort]"),
+    ("parameters = 5", "[parameters]"),
+    ("", "--spec"),
+])
+def test_a_bad_definition_is_refused_before_anything_is_written(tmp_path, entry, field):
+    (tmp_path / "spec.toml").write_text(entry)
+    line = refused(tmp_path, "cohort", "--n", "20", "--spec", "spec.toml", "--out", "x.parquet")
+    assert field in line
+
+
+def test_a_binary_definition_is_one_line(tmp_path):
+    (tmp_path / "spec.toml").write_bytes(bytes(range(256)))
+    assert "--spec" in refused(tmp_path, "cohort", "--spec", "spec.toml", "--out", "x.parquet")
+
+
+def test_unusable_output_paths_are_refused_before_the_work(tmp_path):
+    (tmp_path / "d.parquet").mkdir()
+    assert "directory" in refused(tmp_path, "cohort", "--n", "2", "--out", "d.parquet")
+    (tmp_path / "notes.parquet").write_text("my notes")
+    assert "not Parquet" in refused(tmp_path, "cohort", "--n", "2", "--out", "notes.parquet")
+    (tmp_path / "file").write_text("")
+    assert "--json" in refused(tmp_path, "bench", "--quick", "--json", "file/b.json")
+    assert "--out" in refused(tmp_path, "analyze", "x.parquet", "--out", "file/s.parquet")
+    assert "--out" in refused(tmp_path, "sensitivity", "--grade", "severe", "--out", "s.txt")
+    assert "--out" in refused(tmp_path, "plot", "waveforms", "--out", "file/w.png")
+    assert "--waveform" in refused(tmp_path, "simulate", "--waveform", "file/w.parquet")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write a read-only directory")
+def test_a_read_only_directory_is_refused(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    try:
+        assert "not writable" in refused(tmp_path, "bench", "--quick", "--json", "ro/b.json")
+    finally:
+        folder.chmod(stat.S_IRWXU)
+
+
+def test_a_nominal_patient_that_fails_leaves_its_members_to_fail_on_their_own(tmp_path):
+    out = tmp_path / "x.parquet"
+    code, _, err = run_cli(["cohort", "--n", "6", "--grade", "none", "--set", "lv_es=1000",
+                            "--max-beats", "3", "--quiet", "--out", str(out)], cwd=tmp_path)
+    assert code == 0, err
+    assert "popsim: warning: the nominal patient of none did not run" in err
+    rows = pd.read_parquet(out)
+    assert len(rows) == 6 and (rows.status != "ok").all()
+    assert (rows.status_detail != "").all()
+    assert sorted(os.listdir(tmp_path)) == ["x.parquet"]
+
+
+@pytest.mark.parametrize("name, value", [("p_start", -1e4), ("lv_p0", -500.0)])
+def test_impossible_states_fail_their_member_with_the_reason(name, value):
+    from popsim.engine import run_cohort
+    from popsim.parameters import PARAMETER_INDEX, default_vector
+    from popsim.engine import SolverSettings, status_detail
+    vector = default_vector()
+    vector[PARAMETER_INDEX[name]] = value
+    out = run_cohort(vector[:, None], 3, SolverSettings(), 3, 3, 0.0)
+    assert status_detail(out["status"][0]).startswith("negative chamber volume")
+    assert np.isnan(out["summaries"][0]).all()
+
+
+def test_member_rows_are_checked_as_a_cohort_checks_its_members(tmp_path):
+    out = tmp_path / "c.parquet"
+    run_to_parquet(CohortRequest(n=2, grade="severe", start="paper", max_beats=2), out)
+    table = pq.read_table(out)
+    frame = table.to_pandas()
+    frame.loc[0, "lv_es"] = -1.0
+    frame.loc[1, "valve_model"] = "M9"
+    bad = tmp_path / "bad.parquet"
+    pq.write_table(pq.read_table(out).from_pandas(frame).replace_schema_metadata(
+        table.schema.metadata), bad)
+    assert "lv_es" in refused(tmp_path, "simulate", "--member", "bad.parquet:0")
+    assert "M9" in refused(tmp_path, "simulate", "--member", "bad.parquet:1")
+    pq.write_table(table.drop(["lv_ed"]), tmp_path / "short.parquet")
+    assert "lv_ed" in refused(tmp_path, "simulate", "--member", "short.parquet:0")
+
+
+def test_simulate_json_is_json_for_a_failed_member(tmp_path):
+    code, out, err = run_cli(["simulate", "--set", "p_start=-10000", "--json"], cwd=tmp_path)
+    assert code == 0, err
+    record = json.loads(out)  # no Infinity or NaN: json's strict parser would refuse them
+    assert record["status"] == "failed" and record["beat_to_beat_change"] is None
+    code, out, err = run_cli(["simulate", "--set", "p_start=-10000", "--beats", "10"],
+                             cwd=tmp_path)
+    assert "beat 0 of 10" in out
+
+
+def test_a_second_writer_is_refused_and_a_stale_lock_taken_over(tmp_path):
+    out = tmp_path / "same.parquet"
+    with OutputLock(out):
+        with pytest.raises(InputError, match=f"pid {os.getpid()}"):
+            check_unlocked(out)
+        line = refused(tmp_path, "cohort", "--n", "2", "--out", "same.parquet")
+        assert "being written by popsim" in line and "same.parquet.lock" in line
+    assert not lock_path(out).exists()
+    # a lock left by a process that is gone: named, and taken over
+    lock_path(out).write_text(json.dumps({"pid": 2**22 + 12345, "host": socket.gethostname(),
+                                          "started": "then"}))
+    with pytest.warns(PopsimWarning, match="stale lock"):
+        run_to_parquet(CohortRequest(n=2, grade="severe", start="paper", max_beats=2), out)
+    assert out.exists() and not lock_path(out).exists()
+
+
+def interrupted_run(tmp_path, chunks_kept):
+    """A finished run of 3 chunks turned back into an interrupted one with ``chunks_kept``."""
+    request = CohortRequest(n=6, grade="severe", start="paper", max_beats=2, chunk_size=2)
+    out = tmp_path / "r.parquet"
+    run_to_parquet(request, out)
+    whole = pd.read_parquet(out)
+    parts = parts_directory(out)
+    parts.mkdir()
+    from popsim.results import ChunkStore
+    ChunkStore(out, request, resume=True)  # writes the manifest
+    for index in range(chunks_kept):
+        lo, hi = 2 * index, 2 * index + 2
+        pq.write_table(pq.read_table(out).slice(lo, hi - lo), parts / f"chunk-{index:06d}.parquet")
+    out.unlink()
+    return request, out, whole
+
+
+def test_resume_without_its_manifest_is_refused(tmp_path):
+    request, out, _ = interrupted_run(tmp_path, 2)
+    (parts_directory(out) / "manifest.json").unlink()
+    line = refused(tmp_path, "cohort", "--n", "6", "--start", "paper", "--max-beats", "2",
+                   "--chunk-size", "2", "--out", "r.parquet", "--resume")
+    assert "no manifest.json" in line
+    (parts_directory(out) / "manifest.json").write_text("{not json")
+    assert "damaged" in refused(tmp_path, "cohort", "--n", "6", "--start", "paper",
+                                "--max-beats", "2", "--chunk-size", "2", "--out", "r.parquet",
+                                "--resume")
+
+
+def test_a_truncated_chunk_is_named_and_computed_again(tmp_path):
+    request, out, whole = interrupted_run(tmp_path, 2)
+    chunk = parts_directory(out) / "chunk-000001.parquet"
+    chunk.write_bytes(chunk.read_bytes()[:100])
+    with pytest.warns(PopsimWarning, match="chunk-000001.parquet"):
+        run_to_parquet(request, out, resume=True)
+    pd.testing.assert_frame_equal(pd.read_parquet(out), whole)
+
+
+def test_a_run_refused_after_an_interruption_with_nothing_saved_does_not_block(tmp_path):
+    request, out, whole = interrupted_run(tmp_path, 0)
+    run_to_parquet(CohortRequest(n=6, grade="severe", start="paper", max_beats=2,
+                                 chunk_size=2, seed=1), out)  # another request, no --resume
+    assert not parts_directory(out).exists()
+
+
+STEADY = dict(n=2, grade="severe", start="limit-cycle", max_beats=8)  # members that end ok
+
+
+def test_files_follow_the_umask(tmp_path):
+    previous = os.umask(0o022)
+    try:
+        out = tmp_path / "c.parquet"
+        run_to_parquet(CohortRequest(**STEADY), out)
+        code, _, err = run_cli(["analyze", "c.parquet"], cwd=tmp_path)
+        assert code == 0, err
+        for path in (out, tmp_path / "c-summary.parquet"):
+            assert stat.S_IMODE(path.stat().st_mode) == 0o644, path
+    finally:
+        os.umask(previous)
+
+
+def test_analyze_writes_csv_by_its_suffix(tmp_path):
+    run_to_parquet(CohortRequest(**STEADY), tmp_path / "c.parquet")
+    code, _, err = run_cli(["analyze", "c.parquet", "--out", "s.csv"], cwd=tmp_path)
+    assert code == 0, err
+    assert (tmp_path / "s.csv").read_text().startswith('"group_by","group"')
+
+
+def test_plots_refuse_a_table_without_ok_members(tmp_path):
+    run_to_parquet(CohortRequest(n=2, grade="severe", start="paper", max_beats=2,
+                                 sets={"p_start": -1e4}), tmp_path / "c.parquet")
+    for kind in ("gradient-area", "distributions"):
+        assert "none ok" in refused(tmp_path, "plot", kind, "c.parquet")
+
+
+def test_sampling_refuses_before_the_starts_are_computed():
+    with pytest.raises(InputError, match="theta_min_ao"):
+        sample_members(CohortRequest(n=4, grade="critical", spec=parse_spec(
+            "[parameters.theta_min_ao]\ndistribution = 'uniform'\nlow = 60\nhigh = 89")))
+
+
+def test_an_unexpected_error_is_one_line_with_the_traceback_on_ask(tmp_path, monkeypatch):
+    import popsim.analysis
+    run_to_parquet(CohortRequest(**STEADY), tmp_path / "c.parquet")
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug")
+    monkeypatch.setattr(popsim.analysis, "describe", broken)
+    code, _, err = run_cli(["analyze", "c.parquet"], cwd=tmp_path)
+    assert code == 1 and err.strip().count("\n") == 0
+    assert "internal error, ZeroDivisionError: a bug" in err and "POPSIM_DEBUG=1" in err
+    with pytest.raises(ZeroDivisionError):
+        run_cli(["--debug", "analyze", "c.parquet"], cwd=tmp_path)
+
+
+def test_library_warnings_stay_off_the_command_line(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        code, out, err = run_cli(["simulate", "--beats", "2", "--set", "lv_es=1e6"],
+                                 cwd=tmp_path)
+    assert "RuntimeWarning" not in err
+
+
+def test_build_members_is_sample_then_start():
+    request = CohortRequest(n=40, grade="severe", seed=3)
+    built = build_members(request)
+    sampled = sample_members(request)
+    np.testing.assert_array_equal(built.params, sampled.params)
+    assert np.isnan(sampled.starts).all() and np.isfinite(built.starts).all()
+
+
+def test_popsim_parameters_lists_every_name_an_error_points_to(tmp_path):
+    from popsim.parameters import PARAMETER_TABLE
+    code, out, _ = run_cli(["parameters"], cwd=tmp_path)
+    assert code == 0
+    listed = [line.split()[0] for line in out.splitlines()]
+    assert listed == [p.name for p in PARAMETER_TABLE]
+    assert "popsim parameters" in refused(tmp_path, "cohort", "--set", "foo=1", "--out",
+                                          "x.parquet")
