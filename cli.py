@@ -503,6 +503,12 @@ def bench(
     import json as json_module
     from popsim.benchmark import matched_text, run_benchmark
 
+    import importlib.util
+
+    from popsim.errors import RunFailed
+    if importlib.util.find_spec("scipy") is None:
+        raise RunFailed("popsim bench compares popsim with scipy's solve_ivp, and scipy is not "
+                        'installed: pip install scipy (or pip install ".[test]")')
     if as_json is not None:
         from popsim.outputs import check_output_path
         check_output_path(as_json, "json", (".json",))

@@ -120,7 +120,8 @@ def main() -> None:
         "not_converged": int((out["status"] != 0).sum()),
         "compile_and_20_members_fresh_cache_s": whole_cold,
     }
-    print(f"popsim cohort benchmark: M3, severe, n = {args.n}, this machine ({os.cpu_count()} cpus)")
+    print(f"popsim cohort benchmark: M3, severe, n = {args.n}, this machine "
+          f"({os.cpu_count()} cpus)")
     print(f"command: python benchmarks/bench_cohort.py --n {args.n}")
     print(f"kernel, 1 thread: {t1:.1f} s; 2 threads: {t2:.1f} s; parallel efficiency "
           f"{report['parallel_efficiency']:.0%}; {report['members_per_s_2_threads']:.0f} members/s")

@@ -1,1 +1,1 @@
-"""Cohort definitions and samplers (filled by the cohort work; the model core needs none)."""
+"""Cohort definitions and samplers; the model core needs none of them."""

@@ -69,7 +69,7 @@ def _parameter(name: str, entry: dict, section: str = "parameters",
     if kind not in DISTRIBUTIONS:
         raise InputError(f"{where}.distribution", "one of " + ", ".join(DISTRIBUTIONS), kind)
     relative_to = entry.get("relative_to")
-    if relative_to is not None and relative_to not in table:
+    if relative_to is not None and (not isinstance(relative_to, str) or relative_to not in table):
         raise InputError(f"{where}.relative_to", f"a name of [{section}]", relative_to)
     low = by_sex(entry.get("low", -math.inf), f"{where}.low")
     high = by_sex(entry.get("high", math.inf), f"{where}.high")

@@ -42,9 +42,7 @@ EXTRAPOLATION_MAX_RESIDUAL = 0.5
 EXTRAPOLATION_MAX_JUMP = 20.0
 # Jump only while the last beat-to-beat change exceeds this many steady_tol: a jump costs two
 # beats before the next verdict, and from a change of 2 tol the slow modes (0.57 to 0.7 per
-# beat) get below tol in about two beats anyway. Mean beats on 1,200 severe M3 / M2 members
-# from the fitted start: 5.05 / 4.72 always jumping; 4.80 / 4.49 at 2; 4.81 / 4.50 at 3;
-# 4.88 / 4.55 at 6; 4.91 / 4.53 at 10.
+# beat) get below tol in about two beats anyway (docs/performance.md).
 EXTRAPOLATION_MIN_CHANGE = 2.0
 INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
 MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed

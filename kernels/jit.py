@@ -3,7 +3,7 @@
 ``kernel``: Numba nopython, cached on disk. ``hot_kernel``: the same for functions that
 allocate nothing, compiled without reference counting. Inlining a function that takes arrays
 makes Numba emit an atomic incref/decref pair for every array alias it creates; in the step
-loop these cost five times the arithmetic (measured: 14 ms against 2.5 ms for 10 beats of M1).
+loop these cost several times the arithmetic (docs/performance.md).
 """
 
 from numba import njit

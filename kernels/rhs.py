@@ -117,7 +117,7 @@ def valve_pressure_differences(t, y, p, c, out, row):
 def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
     """dy/dt of one member at beat-local time t into dydt[row]; aux[row] receives pressures,
     flows and valve terms. (Rows of 2-D arrays rather than 1-D views: a view per call costs
-    two atomic reference-count updates, a third of the step's time when it was measured.)
+    two atomic reference-count updates; docs/performance.md.)
 
     held[v] is FREE, HELD_OPEN or HELD_CLOSED: a held leaflet has d theta = d omega = 0
     (MODEL.md, Stops)."""

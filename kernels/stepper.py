@@ -80,9 +80,8 @@ def scaled_error_norm(err, y, y_new, rtol, atol, n_active, e_lv, dp_ao, e_rv, dp
 def controller_factor(err_norm, error_order):
     """0.9 err^(-1/(q+1)), q the order of the embedded error estimate, unclipped.
 
-    An exp and a log. The exponent 1/q instead, two square roots for Tsit5, was measured
-    (benchmarks/bench_levers.py): no time saved beyond this machine's noise, and at rtol 1e-4
-    about 3 times the rejected steps of M3 and 7-14% more evaluations; not kept."""
+    An exp and a log: the cheaper exponent 1/q (two square roots for Tsit5) saves no time and
+    rejects more steps (docs/performance.md)."""
     return SAFETY * math.exp(-math.log(err_norm) / (error_order + 1.0))
 
 

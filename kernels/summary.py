@@ -2,9 +2,9 @@
 
 Extrema of pressures, volumes and gradients are taken over the step ends and the midpoints of
 the steps' continuous extensions, refined by a parabola around each sampled extremum; the jet
-velocity over the step ends. Integrals use the step quadratures of kernels/stepper.py, so stroke volume and mean
-gradient are integrated to the method's order. Definitions: MODEL.md, "What a beat's summary
-means"; popsim/summaries.py documents each column.
+velocity over the step ends. Integrals use the step quadratures of kernels/stepper.py, so
+stroke volume and mean gradient are integrated to the method's order. Definitions: MODEL.md,
+"What a beat's summary means"; popsim/summaries.py documents each column.
 """
 
 import math

@@ -338,9 +338,8 @@ def start_features(params: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
 def design_matrix(z: np.ndarray, quadratic: bool) -> np.ndarray:
     """Columns 1, z_i and, if quadratic, every z_i z_j with i <= j, for standardised features
-    z[member, feature]. Quadratic terms matter: on severe M3 members (15 varying parameters),
-    the median error of the predicted chamber volumes is 0.64% linear and 0.22% quadratic with
-    256 pilots; with 64 pilots the quadratic fit (136 columns) overfits (1.9%)."""
+    z[member, feature]. Quadratic terms matter with enough pilots and overfit with few
+    (QUADRATIC_MIN_PILOTS; docs/performance.md)."""
     columns = [np.ones(z.shape[0]), *z.T]
     if quadratic:
         for i in range(z.shape[1]):
@@ -378,15 +377,12 @@ def fitted_starts(request: CohortRequest, params: np.ndarray,
 
     Why: a member converges at the rate of the beat map's slowest modes (a pair of modulus
     0.57 per beat on the severe nominal patient), so beats needed grow with the log of the
-    start's distance. On severe M3 members the nominal start's median error is 7-26% per
-    state, the linear fit's (64 pilots) 0.5-8%, the quadratic fit's (256 pilots) 0.1-0.6% for
-    volumes and pressures, up to 2.7% for the aortic sinus flow (benchmarks/bench_cohort.py
-    measures the beats). Pilots run to a tenth of the steady tolerance instead took 1.9x the
-    time (15 beats against 9) for the same beats afterwards (5.05 on 1,200 severe M3
-    members); 512 pilots instead of 256 saved 1.4% of the beats for 2.5 s more. The pilots'
-    rows are not reused: every member, pilot or not, runs from its fitted start, so a row does
-    not depend on whether it was a pilot. Falls back to nominal_starts for groups too small to
-    have MIN_PILOTS pilots, or where fewer than MIN_PILOTS pilots converged."""
+    start's distance, and the fit starts each member much nearer its cycle than the nominal
+    patient's state does. How near, and why the pilots run to the cohort's own tolerance and
+    number 256: docs/performance.md. The pilots' rows are not reused: every member, pilot or
+    not, runs from its fitted start, so a row does not depend on whether it was a pilot.
+    Falls back to nominal_starts for groups too small to have MIN_PILOTS pilots, or where
+    fewer than MIN_PILOTS pilots converged."""
     n = params.shape[1]
     k = pilot_count(n)
     if k < MIN_PILOTS:

@@ -17,7 +17,7 @@ from popsim.model import patient_vector
 def test_beat_ten_against_beat_nine(model, case):
     """From the paper's start (800 / 500 mL in the ventricles) beat 10 is not yet periodic:
     it differs from beat 9 by up to 1.9% (M3 case 5: stroke volume +1.5%, peak gradient +1.9%),
-    not the 0.5% the model-core issue asked for. The independent implementation of
+    more than 0.5%. The independent implementation of
     tests/data/independent_reference.json finds the same drift (stroke volume +0.5 to +0.9 mL
     from beat 9 to 10): blood still moves between the systemic and pulmonary veins (time
     constants of seconds). The test asserts what holds: under 2% at beat 10, and under 0.5%

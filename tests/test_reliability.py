@@ -287,3 +287,10 @@ def test_popsim_parameters_lists_every_name_an_error_points_to(tmp_path):
     assert listed == [p.name for p in PARAMETER_TABLE]
     assert "popsim parameters" in refused(tmp_path, "cohort", "--set", "foo=1", "--out",
                                           "x.parquet")
+
+
+def test_relative_to_must_name_a_parameter():
+    """Found by the long fuzz run: a list as relative_to raised TypeError."""
+    with pytest.raises(InputError, match="relative_to"):
+        parse_spec("[parameters.h_cusp_mi]\ndistribution = 'uniform'\nrelative_to = []\n"
+                   "low = 0.71\nhigh = 0.71")

@@ -1,14 +1,19 @@
-"""The experimental Rosenbrock-W method (kernels/rosenbrock.py): its tableau's order for any
+"""The experimental Rosenbrock-W method (research/rosenbrock.py): its tableau's order for any
 W-matrix, and its valve-model-1 kernel against a tight Tsit5 reference."""
+
+import sys
 
 import numpy as np
 import pytest
+from helpers import ROOT
 
 from kernels import layout as L
-from kernels.rosenbrock import ROS34PW2, rosenbrock_beats, tableau_args
 from popsim.benchmark import state_error
 from popsim.engine import SolverSettings, run_member_with_waveform
 from popsim.parameters import default_vector
+
+sys.path.insert(0, str(ROOT / "research"))  # an experiment, outside the package
+from rosenbrock import ROS34PW2, rosenbrock_beats, tableau_args  # noqa: E402
 
 
 def rosenbrock_w_solve(tableau, f, jac, y0, t_end, n_steps, weights):

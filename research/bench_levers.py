@@ -1,6 +1,6 @@
 """Each speed lever measured alone: popsim as it is against copies with one lever changed.
 
-    python benchmarks/bench_levers.py [--rounds 6] [--json out.json] [--only LEVER ...]
+    python research/bench_levers.py [--rounds 6] [--json out.json] [--only LEVER ...]
 
 Every variant is a copy of the kernels with one textual change (LEVERS below), compiled in its
 own Numba cache. Rounds run the variants one after the other, each in a fresh process timing
@@ -144,7 +144,7 @@ def main() -> None:
         for _ in range(args.rounds):
             for name, directory in variants.items():
                 runs[name].append(time_variant(directory))
-    print(f"python benchmarks/bench_levers.py --rounds {args.rounds}: ms per member (10 beats, "
+    print(f"python research/bench_levers.py --rounds {args.rounds}: ms per member (10 beats, "
           "case 3, rtol 1e-5, 1 thread), median of the rounds and ratio to popsim, then the "
           "best of all calls and its ratio (a shared machine only ever slows a run down, so "
           "the best is the steadier figure)")

@@ -1,7 +1,7 @@
-"""Does treating the valves implicitly pay? ROS34PW2 (kernels/rosenbrock.py) against popsim's
+"""Does treating the valves implicitly pay? ROS34PW2 (research/rosenbrock.py) against popsim's
 Tsit5 on valve model 1, at matched accuracy, in one process.
 
-    python benchmarks/bench_rosenbrock.py [--json benchmarks/results/rosenbrock.json]
+    python research/bench_rosenbrock.py [--json benchmarks/results/rosenbrock.json]
 
 Both run 10 beats from the paper's start for the paper's case 1 (healthy) and case 3 (severe)
 over a ladder of tolerances (atol = rtol / 100). Error: popsim.benchmark.state_error of the
@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from kernels import layout as L
-from kernels.rosenbrock import rosenbrock_beats, tableau_args
+from rosenbrock import rosenbrock_beats, tableau_args  # research/rosenbrock.py, beside this
 from popsim.benchmark import state_error
 from popsim.engine import SolverSettings, run_cohort
 from popsim.model import CASES
@@ -84,7 +84,7 @@ def main() -> None:
     report = {"machine": platform.processor() or platform.machine(),
               "numba": numba.__version__, "beats": BEATS, "cases": {}}
     print("ROS34PW2 (valves implicit) against Tsit5, valve model 1, 10 beats, one thread")
-    print("command: python benchmarks/bench_rosenbrock.py")
+    print("command: python research/bench_rosenbrock.py")
     for case in (1, 3):
         vector = case_vector(case)
         reference = tsit5_run(vector, 1e-10)[0]

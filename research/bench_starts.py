@@ -1,9 +1,9 @@
 """Two ways to fewer beats that do not pay, measured: better pilots and a learned jump.
 
-    python benchmarks/bench_starts.py [--n 1024] [--json out.json]
+    python research/bench_starts.py [--n 1024] [--json out.json]
 
 A cohort member costs beats times the cost of a beat, and the beat is held by stiffness
-(benchmarks/stiffness.py). From the fitted start a severe M3 member needs about 4.8 beats, and
+(research/stiffness.py). From the fitted start a severe M3 member needs about 4.8 beats, and
 the steady-state test needs two beats after the last change of state, so the floor is 3. This
 script tests the two levers left on the beats, on the members of `popsim cohort --n N` (severe,
 M3, seed 0): the group's pilots (its first pilot_count(N) members, 256 at the default N) learn,
@@ -121,7 +121,7 @@ def main() -> None:
             "state_error": median_error(jumped[test], exact[test], scale), **summary(after_jump)},
         "seconds": time.perf_counter() - started,
     }
-    print(f"python benchmarks/bench_starts.py --n {args.n}: severe M3, learn on the "
+    print(f"python research/bench_starts.py --n {args.n}: severe M3, learn on the "
           f"{n_learn} pilots, test on the other {args.n - n_learn} members")
     print("                               median distance to the cycle        mean beats")
     print("                               volumes  pressures  flows")

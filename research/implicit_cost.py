@@ -1,8 +1,8 @@
 """What a beat would cost with Radau IIA (order 5, implicit), from its measured parts.
 
-    python benchmarks/implicit_cost.py [--valve M3] [--case 3] [--steps-per-beat 559]
+    python research/implicit_cost.py [--valve M3] [--case 3] [--steps-per-beat 559]
 
-benchmarks/stiffness.py shows that Tsit5's steps are held by stability during ejection and
+research/stiffness.py shows that Tsit5's steps are held by stability during ejection and
 that scipy's Radau takes about 4x fewer steps per beat (559 at rtol 1e-4 on M3 case 3, for
 less error than popsim at 1e-5). Whether an implicit kernel would pay depends on what each of
 those steps costs. A Radau IIA step with simplified Newton (Hairer & Wanner's RADAU5) needs,
@@ -17,16 +17,20 @@ refactorisation intervals, next to popsim's Tsit5 beat measured in the same run.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
-from bench_core import _rhs_loop  # the right-hand side on recorded states (this directory)
 from kernels import layout as L
 from kernels.constants import member_constants_py
 from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
 from popsim.model import patient_vector
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from bench_core import _rhs_loop  # noqa: E402  the right-hand side on recorded states
 
 BEATS = 5
 
@@ -131,7 +135,7 @@ def main() -> None:
 
     factor = costs[np.float64][0] + costs[np.complex128][0]
     solve = costs[np.float64][1] + costs[np.complex128][1]
-    print(f"python benchmarks/implicit_cost.py --valve {args.valve} --case {args.case} "
+    print(f"python research/implicit_cost.py --valve {args.valve} --case {args.case} "
           f"--steps-per-beat {args.steps_per_beat:g}  (n = {n})")
     print(f"  LU real + complex {factor * 1e6:.2f} us, back-substitution real + complex "
           f"{solve * 1e6:.2f} us, right-hand side {rhs_s * 1e9:.0f} ns")

@@ -1,6 +1,6 @@
 """Why the explicit kernel takes the steps it takes: stability, not accuracy, during ejection.
 
-    python benchmarks/stiffness.py [--valve M3] [--case 3] [--samples 40]
+    python research/stiffness.py [--valve M3] [--case 3] [--samples 40]
 
 Runs one member for 10 beats at the cohort tolerances (rtol 1e-5, atol 1e-7), then along the
 last beat's accepted steps: the step size h, the eigenvalue of largest modulus of the
@@ -54,7 +54,7 @@ def main() -> None:
     c = member_constants_py(p, code)
     wave = run_member_with_waveform(p, code, SolverSettings(rtol=1e-5, atol=1e-7), BEATS)["wave"]
     t = wave[:, 0]
-    print(f"python benchmarks/stiffness.py --valve {args.valve} --case {args.case}: "
+    print(f"python research/stiffness.py --valve {args.valve} --case {args.case}: "
           f"{len(t) - 1} accepted steps in beat {BEATS}")
     print("   t [s]      h [s]   lambda_max [1/s]  h|lambda|  holds (AO MI PO TI)")
     for i in range(0, len(t) - 1, max(1, (len(t) - 1) // args.samples)):

@@ -1,12 +1,12 @@
 """Experimental: a linearly implicit Rosenbrock-W integrator for valve model 1, to measure what
-treating the valves' stiffness implicitly gains (benchmarks/bench_rosenbrock.py). Cohorts and
+treating the valves' stiffness implicitly gains (research/bench_rosenbrock.py). Cohorts and
 `popsim simulate` still use Tsit5 (kernels/integrate.py); this module integrates beats and
 returns the end state only, without summaries, waveforms or leaflet events.
 
 Why the valves: the circulation's stiff modes are the pressure equalisations across an open
 valve (a ventricle and its sinus, an atrium and its ventricle), with rate g (E + 1/C), g =
 dQ/dP the valve's conductance; during ejection they force Tsit5's steps to the edge of its
-stability interval (benchmarks/stiffness.py). Every other term of the right-hand side is linear
+stability interval (research/stiffness.py). Every other term of the right-hand side is linear
 with slow eigenvalues. The W-matrix therefore holds only the valves' part of the Jacobian,
 J = B G D^T: D^T y gives each valve's pressure difference change (elastance times volume,
 minus the sinus pressure), G = diag(g), B maps a valve flow change onto the volumes and sinus
