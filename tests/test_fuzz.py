@@ -136,8 +136,7 @@ def check_outcome(args: list[str]) -> None:
             if "--json" in args:
                 json.loads(stdout)  # strict JSON: no NaN, no Infinity
             return
-        written = [p for p in after if p.endswith(".parquet") and "/" not in p] or \
-            [p for p in after if p.endswith(".parquet")]
+        written = [p for p in after if p.endswith(".parquet") and (folder / p).is_file()]
         assert written, (args, after)
         assert pq.read_metadata(folder / written[0]).num_rows >= 1
 
