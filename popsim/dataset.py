@@ -39,14 +39,6 @@ def check_replaceable(out: Path) -> None:
                          "directory popsim did not write)", str(out))
 
 
-def check_output(out: Path, resume: bool) -> None:
-    """What DatasetStore will find wrong with ``out``, checked before a cluster is started or
-    contacted for nothing."""
-    out = Path(out)
-    check_replaceable(out)
-    DatasetStore.check_parts(out, resume)
-
-
 class DatasetStore(ChunkStore):
     """``OUT.parts/`` of a Dask run: partitions arrive as Parquet bytes from the workers."""
 

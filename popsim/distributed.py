@@ -27,7 +27,7 @@ from urllib.parse import urlsplit
 
 from popsim import __version__
 from popsim.cohort import CohortRequest, Members, Progress, start_members
-from popsim.dataset import DatasetStore, check_output
+from popsim.dataset import DatasetStore, check_replaceable
 from popsim.errors import InputError
 from popsim.results import output_metadata
 
@@ -177,7 +177,7 @@ def prepare_dask_run(request: CohortRequest, out: Path, resume: bool) -> Members
         check_parquet_target(out)
     else:
         check_output_path(out, "out", (".parquet",), directory=True)
-    check_output(out, resume)
+    check_replaceable(out)  # the partial run in OUT.parts/: prepare_run, as for a local run
     return prepare_run(request, out, resume, DatasetStore)
 
 
