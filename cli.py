@@ -15,6 +15,8 @@ from typing import Optional
 import numpy as np
 import typer
 
+from popsim.valve_models import VALVE_MODEL_TABLE
+
 try:  # typer >= 0.20 carries its own copy of click
     from typer._click import exceptions as click_exceptions
 except ImportError:  # pragma: no cover - older typer on the public click
@@ -23,12 +25,16 @@ except ImportError:  # pragma: no cover - older typer on the public click
 NO_ARGS_IS_HELP = getattr(click_exceptions, "NoArgsIsHelpError",
                           getattr(click_exceptions, "NoArgsIsHelp", None))
 
+VALVE_NAMES = ", ".join(model.name for model in VALVE_MODEL_TABLE)
+VALVE_HELP = "Valve model: " + "; ".join(f"{model.name}, {model.description}"
+                                         for model in VALVE_MODEL_TABLE) + "."
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     help="popsim: population simulator of aortic stenosis (Laubscher, Liebenberg & Herbst "
-         "2022 closed-loop model, valve models M1, M2, M3).",
+         f"2022 closed-loop model, valve models {VALVE_NAMES}).",
 )
 
 OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol",
@@ -100,8 +106,7 @@ def _popsim(debug: bool = typer.Option(False, "--debug", help="Show the tracebac
 
 @app.command()
 def simulate(
-    valve: str = typer.Option("M3", help="Valve model: M1 (orifice), M2 (leaflet angle, "
-                              "Korakianitis & Shi) or M3 (nozzle, Laubscher et al.)."),
+    valve: str = typer.Option("M3", help=VALVE_HELP),
     case: int = typer.Option(1, help="Stenosis case of the paper's Table cases: 1 none, "
                              "2 moderate, 3 severe, 4 very severe, 5 critical."),
     area: Optional[float] = typer.Option(None, help="Aortic opening area A_base*Ar_max in cm2, "
@@ -135,9 +140,9 @@ def simulate(
                                          "model options are then ignored."),
 ):
     """Simulate the paper's patient (or one cohort member) and print its last beat."""
-    from popsim.simulate import simulate as run
+    from popsim.simulation import simulate as run
     from popsim.results import column_units
-    from popsim.summaries import COUNTER_DEFINITIONS, SUMMARY_UNITS
+    from popsim.tables import COUNTER_DEFINITIONS, SUMMARY_UNITS
     units = column_units()
 
     if waveform is not None:
@@ -195,7 +200,7 @@ def cohort(
                                         "Default severe."),
     case: Optional[int] = typer.Option(None, help="Instead of --grade: the paper's stenosis "
                                        "case 1..5 for every member."),
-    valve: str = typer.Option("M3", help="Valve model M1, M2 or M3."),
+    valve: str = typer.Option("M3", help=VALVE_HELP),
     seed: int = typer.Option(0, help="Seed of numpy.random.default_rng: the same seed and n "
                              "give the same rows, whatever the threads or chunks."),
     spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML); default: the "
@@ -251,7 +256,7 @@ def cohort(
 def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol, max_beats,
                  rtol, atol, start, chunk_size, quiet, scheduler="local", address=None,
                  workers=None):
-    from cohorts.spec import load_spec
+    from popsim.cohorts.spec import load_spec
     from popsim.cohort import CohortRequest, Progress, set_threads
     from popsim.distributed import check_options
     from popsim.engine import SolverSettings
@@ -325,7 +330,7 @@ def sweep(
     areas: str = typer.Option("0.4:2.0:17", help="Aortic opening areas in cm2: LOW:HIGH:COUNT "
                               "(evenly spaced) or a comma list."),
     n: int = typer.Option(200, help="Members (the same patients at every area)."),
-    valve: str = typer.Option("M3", help="Valve model M1, M2 or M3."),
+    valve: str = typer.Option("M3", help=VALVE_HELP),
     seed: int = typer.Option(0, help="Seed of numpy.random.default_rng."),
     spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML)."),
     set_: list[str] = typer.Option([], "--set", help="NAME=VALUE for every member."),
@@ -385,7 +390,7 @@ def sensitivity(
                                 "runs N (D + 2) members for D parameters."),
     parameters: Optional[str] = typer.Option(None, help="Comma list of the definition's "
                                              "parameters to study (default: all it varies)."),
-    valve: str = typer.Option("M3", help="Valve model M1, M2 or M3."),
+    valve: str = typer.Option("M3", help=VALVE_HELP),
     seed: int = typer.Option(0, help="Seed of the Sobol sequence's scrambling and bootstrap."),
     spec: Optional[Path] = typer.Option(None, help="Cohort definition (TOML): the parameters "
                                         "and their ranges."),
@@ -394,8 +399,8 @@ def sensitivity(
     threads: Optional[int] = typer.Option(None, help="Threads (default: all cores)."),
 ):
     """Sobol first-order and total indices (SALib) of mean gradient and peak velocity."""
-    from cohorts.grades import band_midpoint, check_grade
-    from cohorts.spec import load_spec
+    from popsim.cohorts.grades import band_midpoint, check_grade
+    from popsim.cohorts.spec import load_spec
     from popsim.cohort import CohortRequest, set_threads
     from popsim.errors import InputError
     from popsim.sensitivity import cohort_evaluator, problem_from_spec, sobol_indices
@@ -472,7 +477,7 @@ def plot(
             from popsim.member import simulate_member_row
             result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
         else:
-            from popsim.simulate import simulate as run
+            from popsim.simulation import simulate as run
             result = run(valve=valve, case=case, waveform=True)
             title = f"{valve.upper()}, case {case}"
         plots.waveforms(result.waveform, out, f"popsim {title}: last beat")
@@ -501,7 +506,7 @@ def bench(
     one process: error against a tight reference, time per member, evaluations, steps, and the
     ratio at matched accuracy."""
     import json as json_module
-    from popsim.benchmark import matched_text, run_benchmark
+    from popsim.bench.comparison import matched_text, run_benchmark
 
     import importlib.util
 

@@ -72,10 +72,10 @@ def end_to_end(n: int, cache_dir: str | None) -> float:
         if cache_dir is not None:
             env["NUMBA_CACHE_DIR"] = cache_dir
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import cli; cli.main()", "cohort", "--n", str(n),
+        subprocess.run([sys.executable, "-m", "popsim", "cohort", "--n", str(n),
                         "--grade", "severe", "--quiet", "--out",
                         os.path.join(work, "out.parquet")], env=env, check=True,
-                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+                       cwd=work)
         return time.perf_counter() - start
 
 

@@ -25,14 +25,15 @@ import numba
 import numpy as np
 from numba import njit
 
-from kernels import layout as L
-from kernels.constants import member_constants_py
-from kernels.integrate import N_WAVE_COLUMNS, simulate_member
-from kernels.stepper import evaluate_rhs
-from kernels.summary import N_SUMMARIES
-from kernels.tableaus import TSIT5
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants_py
+from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
+from popsim.kernels.stepper import evaluate_rhs
+from popsim.kernels.summary import N_SUMMARIES
+from popsim.kernels.tableaus import TSIT5
 from popsim.engine import run_member_with_waveform, SolverSettings
 from popsim.model import patient_vector
+from popsim.valve_models import VALVE_MODEL_TABLE
 
 BEATS = 10
 
@@ -63,7 +64,7 @@ def time_member(code: int, case: int, repeats: int) -> dict:
     p = patient_vector(case)
     summary = np.zeros(N_SUMMARIES)
     previous = np.zeros(N_SUMMARIES)
-    counters = np.zeros(4, dtype=np.int64)
+    counters = np.zeros(L.N_COUNTERS, dtype=np.int64)
     wave = np.empty((1, N_WAVE_COLUMNS))
     count = np.zeros(1, dtype=np.int64)
     args = (p, code, TSIT5.c, TSIT5.a, TSIT5.b, TSIT5.b_error, TSIT5.dense, TSIT5.error_order,
@@ -88,7 +89,7 @@ def time_member(code: int, case: int, repeats: int) -> dict:
     rhs_s = statistics.median(rhs_times)
     evaluations = int(counters[2])
     return {
-        "valve": f"M{code}", "case": case, "member_ms": member_s * 1e3,
+        "valve": VALVE_MODEL_TABLE[code].name, "case": case, "member_ms": member_s * 1e3,
         "steps_per_beat": counters[0] / BEATS, "rejected_per_beat": counters[1] / BEATS,
         "rhs_evaluations_per_beat": evaluations / BEATS, "events_per_beat": counters[3] / BEATS,
         "rhs_ns": rhs_s * 1e9, "floor_ms": evaluations * rhs_s * 1e3,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cohorts.spec import CohortSpec, ParameterDistribution
+from popsim.cohorts.spec import CohortSpec, ParameterDistribution
 from popsim.body import complete_body
 from popsim.errors import InputError
 from popsim.parameters import PARAMETER_INDEX

@@ -10,8 +10,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cohorts.sexes import SEXES, by_sex
-from cohorts.timing import ActivationTiming, parse_timing
+from popsim.cohorts.sexes import SEXES, by_sex
+from popsim.cohorts.timing import ActivationTiming, parse_timing
 from popsim.body import BODY_BUILD, BODY_SIZE
 from popsim.errors import InputError
 from popsim.model import OPENING_PARAMETERS

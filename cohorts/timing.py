@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cohorts.sexes import by_sex
+from popsim.cohorts.sexes import by_sex
 from popsim.errors import InputError
 
 SECTIONS = ("ejection_time_ms", "ejection_share", "relaxation_fraction")

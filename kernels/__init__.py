@@ -1,9 +1,11 @@
 """Numba kernels of popsim: plain arrays and scalars in, arrays out; nothing above them.
 
 Numba's on-disk cache checks only the timestamp of the file that defines a function, not of the
-files whose functions it compiled in, so an edited helper can leave a stale kernel in the cache.
-The cache directory is therefore keyed by a hash of every kernel source file: any change to any
-kernel module compiles afresh. NUMBA_CACHE_DIR, when set, is respected as is.
+files whose functions it compiled in, so an edited helper can leave a stale kernel in the cache;
+nor does it see the module-level constants a kernel folds in. The cache directory is therefore
+keyed by a hash of every kernel source file and of the layout the kernels derive from the base
+layer's tables (kernels/layout.py): a change to either compiles afresh. NUMBA_CACHE_DIR, when
+set, is respected as is.
 """
 
 import hashlib
@@ -15,8 +17,12 @@ import numba
 
 
 def _cache_dir() -> str:
+    from popsim.kernels import layout
+
     sources = sorted(pathlib.Path(__file__).parent.glob("*.py"))
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()[:16]
+    derived = repr((sorted(layout.DERIVED.items()), layout.HAS_LEAFLETS, layout.NOZZLE_LAW,
+                    layout.GEOMETRIC_LEAFLET_GAIN)).encode()
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources) + derived).hexdigest()[:16]
     base = pathlib.Path(os.environ.get("XDG_CACHE_HOME", pathlib.Path.home() / ".cache"))
     for root in (base / "popsim", pathlib.Path(tempfile.gettempdir()) / "popsim-cache"):
         path = root / f"numba-{numba.__version__}-{digest}"

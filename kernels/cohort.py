@@ -8,9 +8,9 @@ releases the GIL (nogil): a Dask worker running a partition still answers its sc
 import numpy as np
 from numba import njit, prange
 
-from kernels import layout as L
-from kernels.integrate import N_COUNTERS, N_WAVE_COLUMNS, simulate_member
-from kernels.summary import N_SUMMARIES
+from popsim.kernels import layout as L
+from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
+from popsim.kernels.summary import N_SUMMARIES
 
 
 @njit(parallel=True, cache=True, nogil=True)
@@ -44,7 +44,7 @@ def allocate_outputs(n_members):
         ends=np.full((n_members, L.N_STATES), np.nan),
         summaries=np.full((n_members, N_SUMMARIES), np.nan),
         previous=np.full((n_members, N_SUMMARIES), np.nan),
-        counters=np.zeros((n_members, N_COUNTERS), dtype=np.int64),
+        counters=np.zeros((n_members, L.N_COUNTERS), dtype=np.int64),
         status=np.full(n_members, L.STATUS_OK, dtype=np.int64),
         beats=np.zeros(n_members, dtype=np.int64),
         change=np.full(n_members, np.nan),

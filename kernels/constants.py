@@ -6,10 +6,10 @@ import math
 import numpy as np
 from numba import njit
 
-from kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel
 
-from kernels import layout as L
-from kernels.valves import PASCAL_PER_MMHG
+from popsim.kernels import layout as L
+from popsim.kernels.valves import PASCAL_PER_MMHG
 
 
 @njit(cache=True, inline="always")
@@ -48,14 +48,14 @@ def member_constants(p, valve_model, c):
         c[L.CUSP_HEIGHT_AO + v] = height
         c[L.STOP_OPEN_AO + v] = math.radians(p[L.THETA_MAX_AO + v])
         c[L.STOP_CLOSED_AO + v] = math.radians(p[L.THETA_MIN_AO + v])
-        if valve_model == L.M2:
-            c[L.LEAFLET_GAIN_AO + v] = p[L.KP_AO + v]
-        elif valve_model == L.M3:
+        if not L.HAS_LEAFLETS[valve_model]:
+            c[L.LEAFLET_GAIN_AO + v] = 0.0
+        elif L.GEOMETRIC_LEAFLET_GAIN[valve_model]:
             mass = cusp_mass(d_base, height, thickness, p[L.CUSP_DENSITY])
             inertia = cusp_moment_of_inertia(mass, height, thickness)
             c[L.LEAFLET_GAIN_AO + v] = geometric_leaflet_gain(area, height, inertia)
         else:
-            c[L.LEAFLET_GAIN_AO + v] = 0.0
+            c[L.LEAFLET_GAIN_AO + v] = p[L.KP_AO + v]
     c[L.SINUS_DIAM_AO] = p[L.D_SINUS_AO] * mm
     c[L.SINUS_DIAM_PO] = p[L.D_SINUS_PO] * mm
     c[L.SINUS_DIAM_MI] = 0.0

@@ -13,11 +13,13 @@ stop while dP hovers around zero (the pulmonary valve during ejection) cost noth
 """
 
 
-from kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel
 
-from kernels import layout as L
-from kernels.rhs import valve_pressure_differences
-from kernels.stepper import interpolate_component, interpolate_state
+from popsim.kernels import layout as L
+from popsim.kernels.rhs import valve_pressure_differences
+from popsim.kernels.stepper import (
+    evaluate_rhs, interpolate_component, interpolate_state, rk_step, step_quadratures,
+)
 
 RELEASE_HYSTERESIS = 1e-7  # mmHg
 
@@ -154,3 +156,58 @@ def initial_holds(y, aux, c, held):
             y[i] = c[L.STOP_CLOSED_AO + v]
             y[i + 1] = 0.0
             held[v] = L.HELD_CLOSED
+
+
+@hot_kernel
+def handle_stops(tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_try, h_used,
+                 t_new, lands, p, c, held, valve_model, cache, n_active, kinds, taus, quad,
+                 rtol, atol, min_step, scratch_state, scratch_aux, tally):
+    """After an accepted step of size h_try from (t, y) to y_new: locate the stop impacts and
+    releases it crossed, redo the step to end at the first of them, project and hold (or free)
+    the leaflets there, and integrate the step's quadratures into quad. Returns the step as
+    taken: (its size, its end time, whether it lands on the breakpoint)."""
+    end = tab_c.shape[0] - 1
+    tau_first = 2.0
+    for v in range(L.N_VALVES):
+        kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], c, held)
+        if kinds[v] == NO_EVENT:
+            continue
+        if (kinds[v] == IMPACT_OPEN or kinds[v] == IMPACT_CLOSED) and \
+                impact_within_tolerance(v, kinds[v], y_new, c, rtol, atol):
+            taus[v] = 1.0
+        else:
+            taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
+                                   scratch_state, scratch_aux)
+        tau_first = min(tau_first, taus[v])
+    if tau_first < 1.0 - 1e-9:
+        # redo the step to end at the first located event
+        h_used = tau_first * h_try
+        lands = False
+        t_new = t + h_used
+        if h_used <= min_step:
+            h_used = 0.0
+            t_new = t
+            for j in range(L.N_STATES):
+                y_new[j] = y[j]
+            for j in range(L.N_AUX):
+                aux_stages[end, j] = aux_stages[0, j]
+            for i in range(L.N_QUADRATURES):
+                quad[i] = 0.0
+        else:
+            rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
+                    valve_model, cache, n_active)
+            tally[L.C_RHS_EVALUATIONS] += end
+            step_quadratures(tab_b, aux_stages, h_used, quad)
+        confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
+    else:
+        step_quadratures(tab_b, aux_stages, h_used, quad)
+    if tau_first <= 1.0:
+        for v in range(L.N_VALVES):
+            if kinds[v] != NO_EVENT:
+                apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
+                            held)
+                tally[L.C_EVENTS] += 1
+        evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
+                     valve_model, cache)
+        tally[L.C_RHS_EVALUATIONS] += 1
+    return h_used, t_new, lands

@@ -7,7 +7,7 @@ import math
 
 from numba import njit
 
-from kernels.layout import (
+from popsim.kernels.layout import (
     ATRIAL_DELAY, HEART_PERIOD, LA_EMAX, LA_EMIN, LV_ED, LV_ES, RA_EMAX, RA_EMIN, RV_ED, RV_ES,
     T1, T2, TA,
 )

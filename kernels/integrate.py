@@ -1,8 +1,12 @@
-"""One member, beat by beat: the integration loop with stops, breakpoints and the summary.
+"""One member, beat by beat: the beat loop and the step loop that drive the parts.
 
-The clock restarts at every beat (t in [0, T]); steps land exactly on the beat end and on the
-kinks of the activation functions (T1, T2, D, D + Ta), so every beat's summary covers exactly
-one period and no step straddles a kink. Leaflet stops are events (kernels/events.py).
+A step is attempted (kernels/stepper.py: rk_step over the method's tableau, error_norm and the
+controller), accepted or rejected; an accepted step's stops are handled (kernels/events.py:
+handle_stops), then it is observed (kernels/observers.py: the summary's integrals and extrema,
+the waveform). At each beat's end the summary's change decides steady state, and the jump to
+the cycle (kernels/cycle.py) may move the start. The clock restarts at every beat (t in
+[0, T]); steps land exactly on the beat end and on the kinks of the activation functions (T1,
+T2, D, D + Ta), so every beat's summary covers exactly one period and no step straddles a kink.
 """
 
 import math
@@ -10,40 +14,25 @@ import math
 import numpy as np
 from numba import njit
 
-from kernels.jit import hot_kernel
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants
+from popsim.kernels.cycle import (
+    EXTRAPOLATION_MIN_CHANGE, EXTRAPOLATION_MODES, extrapolate_to_cycle, record_beat_start,
+)
+from popsim.kernels.events import handle_stops, initial_holds
+from popsim.kernels.jit import hot_kernel
+from popsim.kernels.observers import observe_point, observe_step
+from popsim.kernels.stepper import (
+    MAX_SHRINK, all_finite, controller_factor, error_norm, evaluate_rhs, rk_step, step_factor,
+    step_quadratures, volumes_nonnegative,
+)
+from popsim.kernels.summary import (
+    N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_reset, relative_change,
+)
+from popsim.kernels.valves import area_ratio
 
-from kernels import layout as L
-from kernels.constants import member_constants
-from kernels.rhs import valve_pressure_differences
-from kernels.events import (
-    IMPACT_CLOSED, IMPACT_OPEN, NO_EVENT, apply_event, confirm_events,
-    impact_within_tolerance, initial_holds,
-    locate_event, pending_event,
-)
-from kernels.stepper import (
-    MAX_SHRINK, all_finite, controller_factor, error_norm, evaluate_rhs, interpolate_components,
-    rk_step, step_factor, step_quadratures, volumes_nonnegative,
-)
-from kernels.summary import (
-    N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS, beat_finalize, beat_integrate, beat_reset,
-    observe_aortic_jet, observe_tracked, relative_change,
-)
-from kernels.valves import area_ratio
-
-# counters_out slots
-C_STEPS, C_REJECTED, C_RHS_EVALUATIONS, C_EVENTS = range(4)
-N_COUNTERS = 4
 # waveform rows: beat-local time, the 22 states, the 4 hold flags
 N_WAVE_COLUMNS = 1 + L.N_STATES + L.N_VALVES
-# the states that the chamber pressures, gradients and tracked extrema depend on
-PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_PAT)
-EXTRAPOLATION_MODES = 2  # slow modes of the beat map that the jump to the cycle removes
-EXTRAPOLATION_MAX_RESIDUAL = 0.5
-EXTRAPOLATION_MAX_JUMP = 20.0
-# Jump only while the last beat-to-beat change exceeds this many steady_tol: a jump costs two
-# beats before the next verdict, and from a change of 2 tol the slow modes (0.57 to 0.7 per
-# beat) get below tol in about two beats anyway (docs/performance.md).
-EXTRAPOLATION_MIN_CHANGE = 2.0
 INITIAL_STEP = 1e-5  # s; the controller grows it by up to 10x per step
 MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
 
@@ -93,121 +82,6 @@ def beat_breakpoints(p, c):
 
 
 @hot_kernel
-def record_beat_start(y, history, n_history):
-    """Keep the circulation states at the last history.shape[0] beat starts; returns how many
-    are kept."""
-    n_rows = history.shape[0]
-    if n_history == n_rows:
-        for r in range(n_rows - 1):
-            for j in range(L.N_CIRCULATION_STATES):
-                history[r, j] = history[r + 1, j]
-        n_history = n_rows - 1
-    for j in range(L.N_CIRCULATION_STATES):
-        history[n_history, j] = y[j]
-    return n_history + 1
-
-
-@hot_kernel
-def solve_small(gram, rhs, n):
-    """Solve gram[:n, :n] x = rhs[:n] in place (Gaussian elimination with partial pivoting,
-    n <= EXTRAPOLATION_MODES); returns False when the matrix is singular to working precision."""
-    for col in range(n):
-        pivot = col
-        for r in range(col + 1, n):
-            if abs(gram[r, col]) > abs(gram[pivot, col]):
-                pivot = r
-        if not abs(gram[pivot, col]) > 1e-14 * abs(gram[0, 0]):
-            return False
-        if pivot != col:
-            for j in range(n):
-                gram[col, j], gram[pivot, j] = gram[pivot, j], gram[col, j]
-            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
-        for r in range(col + 1, n):
-            f = gram[r, col] / gram[col, col]
-            for j in range(col, n):
-                gram[r, j] -= f * gram[col, j]
-            rhs[r] -= f * rhs[col]
-    for col in range(n - 1, -1, -1):
-        s = rhs[col]
-        for j in range(col + 1, n):
-            s -= gram[col, j] * rhs[j]
-        rhs[col] = s / gram[col, col]
-    return True
-
-
-@hot_kernel
-def extrapolate_to_cycle(history, gram, coefficients, y):
-    """Jump the beat-start state to the limit cycle by minimal polynomial extrapolation (MPE;
-    Cabay & Jackson 1976, Sidi 2017) over the last m + 2 = history.shape[0] beat starts s_0..s_m+1.
-
-    Near the cycle the beat map is linear, s_k+1 - s* = M (s_k - s*); its slow eigenvalues
-    (on the severe M3 nominal patient a complex pair of modulus 0.57, then 0.15) set how many
-    beats the start needs. With differences u_j = s_j+1 - s_j, the coefficients c (c_m = 1)
-    minimising |sum_j c_j u_j| annihilate the m slowest modes, and s* = sum_j g_j s_j+1 with
-    g = c / sum(c). The differences are in the states' own units (mL, mmHg, mL/s), so the
-    large venous volumes and pressures that carry the slow modes weigh most. The weights sum
-    to one, so the jump keeps the blood volume. The jump is taken only where the fit explains
-    the differences (residual below EXTRAPOLATION_MAX_RESIDUAL of |u_m|) and moves the state by
-    at most EXTRAPOLATION_MAX_JUMP |u_m|; returns whether it was taken. y's circulation
-    states must hold the last start, s_m+1 (they are written in place and restored on a
-    refusal)."""
-    m = history.shape[0] - 2
-    n = L.N_CIRCULATION_STATES
-    for i in range(m + 1):
-        for j in range(i, m + 1):
-            s = 0.0
-            for q in range(n):
-                s += (history[i + 1, q] - history[i, q]) * (history[j + 1, q] - history[j, q])
-            gram[i, j] = s
-            gram[j, i] = s
-    last = gram[m, m]
-    if not last > 0.0:
-        return False
-    for i in range(m):
-        coefficients[i] = -gram[i, m]
-    if not solve_small(gram, coefficients, m):
-        return False
-    coefficients[m] = 1.0
-    total = 0.0
-    for i in range(m + 1):
-        total += coefficients[i]
-    if not abs(total) > 1e-12:
-        return False
-    # the fit's residual |sum_j c_j u_j|^2 and the jump from the last start, both against |u_m|
-    residual = 0.0
-    jump = 0.0
-    for q in range(n):
-        r = 0.0
-        target = 0.0
-        for i in range(m + 1):
-            r += coefficients[i] * (history[i + 1, q] - history[i, q])
-            target += coefficients[i] * history[i + 1, q]
-        residual += r * r
-        y[q] = target / total
-        d = y[q] - history[m + 1, q]
-        jump += d * d
-    if not (residual <= EXTRAPOLATION_MAX_RESIDUAL ** 2 * last
-            and jump <= EXTRAPOLATION_MAX_JUMP ** 2 * last):
-        for q in range(n):
-            y[q] = history[m + 1, q]  # the last start, which y held
-        return False
-    return True
-
-
-@hot_kernel
-def record_point(t, y, held, wave, wave_count):
-    row = wave_count[0]
-    if row >= wave.shape[0]:
-        return
-    wave[row, 0] = t
-    for j in range(L.N_STATES):
-        wave[row, 1 + j] = y[j]
-    for v in range(L.N_VALVES):
-        wave[row, 1 + L.N_STATES + v] = held[v]
-    wave_count[0] = row + 1
-
-
-@hot_kernel
 def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
                    rtol, atol, dt_fixed, max_steps_per_beat, n_active, min_step, breakpoints,
                    y, y_new, k, aux_stages, scratch_state, scratch_aux, cache, held, kinds, taus,
@@ -232,7 +106,7 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
             lands = True
         rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, c, held, valve_model,
                 cache, n_active)
-        tally[C_RHS_EVALUATIONS] += end
+        tally[L.C_RHS_EVALUATIONS] += end
         if adaptive:
             e_lv = (aux_stages[end, L.AUX_P_LV] - p[L.LV_P0]) / (y_new[L.V_LV] - p[L.LV_V0])
             e_rv = (aux_stages[end, L.AUX_P_RV] - p[L.RV_P0]) / (y_new[L.V_RV] - p[L.RV_V0])
@@ -240,7 +114,7 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
                              scratch_state, e_lv, aux_stages[end, L.AUX_DP_AO], e_rv,
                              aux_stages[end, L.AUX_DP_PO])
             if not (err <= 1.0) or not all_finite(y_new):
-                tally[C_REJECTED] += 1
+                tally[L.C_REJECTED_STEPS] += 1
                 rejected_last = True
                 if math.isfinite(err):
                     h = h_try * max(MAX_SHRINK,
@@ -260,72 +134,25 @@ def integrate_beat(p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dens
         h_used = h_try
         t_new = t_break if lands else t + h_try
 
-        if valve_model != L.M1:
-            tau_first = 2.0
-            for v in range(L.N_VALVES):
-                kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], c, held)
-                if kinds[v] == NO_EVENT:
-                    continue
-                if (kinds[v] == IMPACT_OPEN or kinds[v] == IMPACT_CLOSED) and \
-                        impact_within_tolerance(v, kinds[v], y_new, c, rtol, atol):
-                    taus[v] = 1.0
-                else:
-                    taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
-                                           scratch_state, scratch_aux)
-                tau_first = min(tau_first, taus[v])
-            if tau_first < 1.0 - 1e-9:
-                # redo the step to end at the first located event
-                h_used = tau_first * h_try
-                lands = False
-                t_new = t + h_used
-                if h_used <= min_step:
-                    h_used = 0.0
-                    t_new = t
-                    for j in range(L.N_STATES):
-                        y_new[j] = y[j]
-                    for j in range(L.N_AUX):
-                        aux_stages[end, j] = aux_stages[0, j]
-                    for i in range(L.N_QUADRATURES):
-                        quad[i] = 0.0
-                else:
-                    rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
-                            valve_model, cache, n_active)
-                    tally[C_RHS_EVALUATIONS] += end
-                    step_quadratures(tab_b, aux_stages, h_used, quad)
-                confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
-            else:
-                step_quadratures(tab_b, aux_stages, h_used, quad)
-            if tau_first <= 1.0:
-                for v in range(L.N_VALVES):
-                    if kinds[v] != NO_EVENT:
-                        apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
-                                    held)
-                        tally[C_EVENTS] += 1
-                evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
-                             valve_model, cache)
-                tally[C_RHS_EVALUATIONS] += 1
+        if L.HAS_LEAFLETS[valve_model]:
+            h_used, t_new, lands = handle_stops(
+                tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_try, h_used,
+                t_new, lands, p, c, held, valve_model, cache, n_active, kinds, taus, quad,
+                rtol, atol, min_step, scratch_state, scratch_aux, tally)
         else:
             step_quadratures(tab_b, aux_stages, h_used, quad)
 
-        beat_integrate(quad, t, h_used, aux_stages[0, L.AUX_DP_AO],
-                       aux_stages[end, L.AUX_DP_AO], acc)
-        if h_used > 0.0:  # the midpoint of the step, on its continuous extension
-            interpolate_components(tab_dense, y, k, h_used, 0.5, PRESSURE_STATES,
-                                   scratch_state)
-            valve_pressure_differences(t + 0.5 * h_used, scratch_state, p, c, scratch_aux, 0)
-            n_trail = observe_tracked(t + 0.5 * h_used, scratch_state, scratch_aux, 0, acc,
-                                      trail, n_trail)
+        n_trail = observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, c, quad, acc,
+                               trail, n_trail, scratch_state, scratch_aux)
         t = t_new
         for j in range(L.N_STATES):
             y[j] = y_new[j]
             k[0, j] = k[end, j]
         for j in range(L.N_AUX):
             aux_stages[0, j] = aux_stages[end, j]
-        n_trail = observe_tracked(t, y, aux_stages, 0, acc, trail, n_trail)
-        observe_aortic_jet(t, aux_stages, 0, p, c, acc)
-        if record:
-            record_point(t, y, held, wave, wave_count)
-        tally[C_STEPS] += 1
+        n_trail = observe_point(t, y, held, aux_stages, p, c, acc, trail, n_trail, record,
+                                wave, wave_count)
+        tally[L.C_STEPS] += 1
         beat_steps += 1
         if not volumes_nonnegative(y):
             return L.STATUS_NEGATIVE_VOLUME, h, n_trail
@@ -354,7 +181,7 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     Returns (status, beats run, last beat-to-beat change)."""
     n_stages = tab_c.shape[0]
     adaptive = error_order > 0
-    n_active = L.N_CIRCULATION_STATES if valve_model == L.M1 else L.N_STATES
+    n_active = L.N_STATES if L.HAS_LEAFLETS[valve_model] else L.N_CIRCULATION_STATES
     period = p[L.HEART_PERIOD]
     min_step = MIN_STEP_FRACTION * period
 
@@ -386,19 +213,19 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
     for i in range(counters_out.shape[0]):
         counters_out[i] = 0
 
-    if valve_model == L.M1:
-        ar_open = p[L.AR_MAX_AO]
-    else:
+    if L.HAS_LEAFLETS[valve_model]:
         ar_open = area_ratio(c[L.STOP_OPEN_AO], c[L.AREA_RATIO_NORM])
+    else:
+        ar_open = p[L.AR_MAX_AO]
 
     start_state(p, c, y_start, y)
     for j in range(L.N_STATES):
         y_new[j] = y[j]  # rk_step leaves the states past n_active as they are
     evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
-    if valve_model != L.M1:
+    if L.HAS_LEAFLETS[valve_model]:
         initial_holds(y, aux_stages, c, held)
         evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
-    counters_out[C_RHS_EVALUATIONS] = 2
+    counters_out[L.C_RHS_EVALUATIONS] = 2
     h = INITIAL_STEP if adaptive else dt_fixed
     status = L.STATUS_OK
     change = math.inf
@@ -415,13 +242,12 @@ def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
                     current[i] = math.nan
                 n_history = 0
                 evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
-                counters_out[C_RHS_EVALUATIONS] += 1
+                counters_out[L.C_RHS_EVALUATIONS] += 1
         beat_reset(acc, ar_open)
         if record:
             wave_count[0] = 0
-            record_point(0.0, y, held, wave, wave_count)
-        n_trail = observe_tracked(0.0, y, aux_stages, 0, acc, trail, 0)
-        observe_aortic_jet(0.0, aux_stages, 0, p, c, acc)
+        n_trail = observe_point(0.0, y, held, aux_stages, p, c, acc, trail, 0, record, wave,
+                                wave_count)
         status, h, n_trail = integrate_beat(
             p, c, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order, rtol,
             atol, dt_fixed, max_steps_per_beat, n_active, min_step, breakpoints, y, y_new, k,

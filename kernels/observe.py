@@ -5,9 +5,9 @@ import math
 import numpy as np
 from numba import njit
 
-from kernels import layout as L
-from kernels.constants import member_constants
-from kernels.rhs import rhs
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants
+from popsim.kernels.rhs import rhs
 
 # per valve, after the N_AUX right-hand-side outputs
 (OBS_K_CONTRACTION, OBS_K_FRICTION, OBS_K_EXPANSION, OBS_FRICTION_FACTOR,
@@ -44,7 +44,7 @@ def observe_rows(wave, n_rows, p, valve_model, out):
             q = aux[0, L.AUX_Q + v]
             out[r, base + OBS_VELOCITY] = q * 1e-6 / (c[L.AREA_BASE_AO + v] * ar) \
                 if ar > 0.0 else math.nan
-            if valve_model == L.M3 and aux[0, L.AUX_RE + v] > 0.0:
+            if L.NOZZLE_LAW[valve_model] and aux[0, L.AUX_RE + v] > 0.0:
                 x = cache[v, L.CACHE_X]
                 f = 1.0 / (x * x)
                 out[r, base + OBS_K_CONTRACTION] = cache[v, L.CACHE_K_CONTRACTION]

@@ -10,15 +10,15 @@ import math
 
 from numba import njit
 
-from kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel
 
-from kernels import layout as L
-from kernels.heart import chamber_pressure, elastances
-from kernels.valves import (
+from popsim.kernels import layout as L
+from popsim.kernels.heart import chamber_pressure, elastances
+from popsim.kernels.valves import (
     area_ratio, bidirectional_orifice_flow, contraction_loss, expansion_loss, friction_length,
     leaflet_angular_acceleration, nozzle_flow, orifice_flow,
 )
-from kernels.vessels import compliance_pressure_rate, inertance_flow_rate, resistive_flow
+from popsim.kernels.vessels import compliance_pressure_rate, inertance_flow_rate, resistive_flow
 
 @njit(cache=True, inline="always")
 def clipped_angle(theta, c, valve):
@@ -29,11 +29,12 @@ def clipped_angle(theta, c, valve):
 
 @hot_kernel
 def update_leaflet_geometry(valve, theta, valve_model, c, cache):
-    """Area ratio and (valve 3) the angle-dependent loss terms of one valve at angle theta."""
+    """Area ratio and (under the nozzle law) the angle-dependent loss terms of one valve at
+    angle theta."""
     ar = area_ratio(theta, c[L.AREA_RATIO_NORM])
     cache[valve, L.CACHE_THETA] = theta
     cache[valve, L.CACHE_AREA_RATIO] = ar
-    if valve_model != L.M3:
+    if not L.NOZZLE_LAW[valve_model]:
         return
     beta = math.sqrt(ar)
     d_base = c[L.DIAM_BASE_AO + valve]
@@ -57,7 +58,7 @@ def update_leaflet_geometry(valve, theta, valve_model, c, cache):
 @njit(cache=True, inline="always")
 def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
     """Flow through one valve [mL/s]; writes its area ratio, Reynolds number and K_t to aux."""
-    if valve_model == L.M1:
+    if not L.HAS_LEAFLETS[valve_model]:  # a fixed orifice, open while dP > 0
         ar = p[L.AR_MAX_AO + valve]
         aux[row, L.AUX_AR + valve] = ar if dp > 0.0 else 0.0
         aux[row, L.AUX_RE + valve] = math.nan
@@ -68,7 +69,7 @@ def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
         update_leaflet_geometry(valve, theta_c, valve_model, c, cache)
     ar = cache[valve, L.CACHE_AREA_RATIO]
     aux[row, L.AUX_AR + valve] = ar
-    if valve_model == L.M2:
+    if not L.NOZZLE_LAW[valve_model]:
         aux[row, L.AUX_RE + valve] = math.nan
         aux[row, L.AUX_KT + valve] = math.nan
         return bidirectional_orifice_flow(p[L.CQ_AO + valve], ar, dp)
@@ -161,7 +162,7 @@ def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
 
     for v in range(L.N_VALVES):
         i = L.THETA_AO + 2 * v
-        if valve_model == L.M1 or held[v] != L.FREE:
+        if not L.HAS_LEAFLETS[valve_model] or held[v] != L.FREE:
             dydt[row, i] = 0.0
             dydt[row, i + 1] = 0.0
         else:

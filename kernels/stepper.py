@@ -9,14 +9,27 @@ import math
 
 from numba import njit
 
-from kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel
 
-from kernels import layout as L
-from kernels.rhs import rhs
+from popsim.kernels import layout as L
+from popsim.kernels.rhs import rhs
 
 SAFETY = 0.9
 MAX_GROWTH = 10.0
 MAX_SHRINK = 0.2
+
+
+@hot_kernel
+def stage_input(tab_a, i, y, h, k, y_new, n):
+    """y_new = y + h sum_{m<i} a[i, m] k[m] over the first n states: the input of stage i
+    (of the end stage, the propagated solution)."""
+    for j in range(n):
+        y_new[j] = y[j]
+    for m in range(i):  # state index innermost: contiguous, vectorisable
+        weight = h * tab_a[i, m]
+        if weight != 0.0:
+            for j in range(n):
+                y_new[j] += weight * k[m, j]
 
 
 @hot_kernel
@@ -26,19 +39,25 @@ def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model
 
     The last stage of every tableau is the end stage (its a-row is b), so its input is y_new and
     k[s-1], aux_stages[s-1] are f and the algebraic outputs at (t + h, y_new). Only the first
-    n_active states move (valve model 1 has no leaflets): y_new keeps the others, which the
-    caller set equal to y once."""
-    n_stages = tab_c.shape[0]
-    n = n_active
-    for i in range(1, n_stages):
-        for j in range(n):
-            y_new[j] = y[j]
-        for m in range(i):  # state index innermost: contiguous, vectorisable
-            weight = h * tab_a[i, m]
-            if weight != 0.0:
-                for j in range(n):
-                    y_new[j] += weight * k[m, j]
+    n_active states move (a model without leaflets integrates the circulation only): y_new
+    keeps the others, which the caller set equal to y once. The right-hand side is the model's,
+    a module global: Numba's cache cannot key a kernel on a function passed in."""
+    for i in range(1, tab_c.shape[0]):
+        stage_input(tab_a, i, y, h, k, y_new, n_active)
         rhs(t + tab_c[i] * h, y_new, k, aux_stages, i, p, c, held, valve_model, cache)
+
+
+@hot_kernel
+def embedded_error(tab_b_error, k, h, n_active, err):
+    """err = h sum_i (b_i - b_hat_i) k_i over the active states: the embedded pair's estimate
+    of the step's local error."""
+    for j in range(n_active):
+        err[j] = 0.0
+    for i in range(tab_b_error.shape[0]):
+        weight = h * tab_b_error[i]
+        if weight != 0.0:
+            for j in range(n_active):
+                err[j] += weight * k[i, j]
 
 
 @hot_kernel
@@ -49,14 +68,7 @@ def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv,
     the semilunar valves' gradients dP_AO = P_LV - P_AS and dP_PO = P_RV - P_PS (their error
     e err(V) - err(P_sinus), e the ventricle's elastance at the step's end), scaled by
     atol + rtol |dP| (README, "Error control on the semilunar gradients")."""
-    n_stages = tab_b_error.shape[0]
-    for j in range(n_active):
-        scratch[j] = 0.0
-    for i in range(n_stages):
-        weight = h * tab_b_error[i]
-        if weight != 0.0:
-            for j in range(n_active):
-                scratch[j] += weight * k[i, j]
+    embedded_error(tab_b_error, k, h, n_active, scratch)
     return scaled_error_norm(scratch, y, y_new, rtol, atol, n_active, e_lv, dp_ao, e_rv,
                              dp_po)
 

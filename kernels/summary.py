@@ -4,45 +4,18 @@ Extrema of pressures, volumes and gradients are taken over the step ends and the
 the steps' continuous extensions, refined by a parabola around each sampled extremum; the jet
 velocity over the step ends. Integrals use the step quadratures of kernels/stepper.py, so
 stroke volume and mean gradient are integrated to the method's order. Definitions: MODEL.md,
-"What a beat's summary means"; popsim/summaries.py documents each column.
+"What a beat's summary means"; popsim/tables.py (SUMMARIES) declares each column.
 """
 
 import math
 
 
-from kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel
 
-from kernels import layout as L
-from kernels.heart import elastances
+from popsim.kernels import layout as L
+from popsim.kernels.heart import elastances
 
-SUMMARY_NAMES = (
-    "stroke_volume_ml", "cardiac_output_l_min",
-    "lv_systolic_pressure_mmhg", "lv_diastolic_pressure_mmhg",
-    "lv_end_systolic_volume_ml", "lv_end_diastolic_volume_ml",
-    "rv_systolic_pressure_mmhg", "rv_diastolic_pressure_mmhg",
-    "rv_end_systolic_volume_ml", "rv_end_diastolic_volume_ml",
-    "systemic_arterial_systolic_mmhg", "systemic_arterial_diastolic_mmhg",
-    "pulmonary_arterial_systolic_mmhg", "pulmonary_arterial_diastolic_mmhg",
-    "ao_peak_gradient_mmhg", "ao_mean_gradient_mmhg",
-    "mi_peak_gradient_mmhg", "po_peak_gradient_mmhg", "ti_peak_gradient_mmhg",
-    "ao_peak_velocity_m_s", "ao_peak_velocity_instantaneous_m_s", "doppler_mean_gradient_mmhg",
-    "ao_opening_time_s", "ao_surge_window_s",
-    "ao_peak_reynolds", "ao_open_area_cm2",
-    "ao_forward_time_s", "mi_net_volume_ml", "po_net_volume_ml", "ti_net_volume_ml",
-    "ao_forward_volume_ml", "ao_peak_flow_ml_s",
-)
-(
-    S_STROKE_VOLUME, S_CARDIAC_OUTPUT,
-    S_LV_SYS_P, S_LV_DIA_P, S_LV_ES_V, S_LV_ED_V,
-    S_RV_SYS_P, S_RV_DIA_P, S_RV_ES_V, S_RV_ED_V,
-    S_SAT_SYS, S_SAT_DIA, S_PAT_SYS, S_PAT_DIA,
-    S_AO_PEAK_DP, S_AO_MEAN_DP, S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP,
-    S_AO_PEAK_V, S_AO_PEAK_V_INSTANT, S_DOPPLER_MEAN_DP, S_AO_OPENING_TIME, S_AO_SURGE_WINDOW,
-    S_AO_PEAK_RE, S_AO_OPEN_AREA,
-    S_AO_FORWARD_TIME, S_MI_VOLUME, S_PO_VOLUME, S_TI_VOLUME,
-    S_AO_FORWARD_VOLUME, S_AO_PEAK_FLOW,
-) = range(32)
-N_SUMMARIES = 32
+N_SUMMARIES = L.N_SUMMARIES  # the slots S_* of kernels/layout.py, from popsim.tables
 
 # Simplified Bernoulli: a pressure difference [mmHg] of 4 v^2 for a jet of v [m/s].
 BERNOULLI_FACTOR = 4.0
@@ -62,11 +35,17 @@ OPEN_AREA_FRACTION = 0.5
 # Phases of the aortic jet within a beat (observe_aortic_jet).
 JET_CLOSED, JET_SURGE, JET_ESTABLISHED = 0.0, 1.0, 2.0
 
-_MAXIMA = (S_LV_SYS_P, S_LV_ED_V, S_RV_SYS_P, S_RV_ED_V, S_SAT_SYS, S_PAT_SYS, S_AO_PEAK_DP,
-           S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP, S_AO_PEAK_V, S_AO_PEAK_V_INSTANT,
-           S_AO_PEAK_RE, S_AO_OPEN_AREA, S_AO_PEAK_FLOW)
-_UNSET = (S_AO_OPENING_TIME, S_AO_SURGE_WINDOW, A_SURGE_END, A_LAST_T, A_LAST_V, A_LAST_AR)
-_MINIMA = (S_LV_DIA_P, S_LV_ES_V, S_RV_DIA_P, S_RV_ES_V, S_SAT_DIA, S_PAT_DIA)
+_MAXIMA = (L.S_LV_SYSTOLIC_PRESSURE_MMHG, L.S_LV_END_DIASTOLIC_VOLUME_ML,
+           L.S_RV_SYSTOLIC_PRESSURE_MMHG, L.S_RV_END_DIASTOLIC_VOLUME_ML,
+           L.S_SYSTEMIC_ARTERIAL_SYSTOLIC_MMHG, L.S_PULMONARY_ARTERIAL_SYSTOLIC_MMHG,
+           L.S_AO_PEAK_GRADIENT_MMHG, L.S_MI_PEAK_GRADIENT_MMHG, L.S_PO_PEAK_GRADIENT_MMHG,
+           L.S_TI_PEAK_GRADIENT_MMHG, L.S_AO_PEAK_VELOCITY_M_S,
+           L.S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S, L.S_AO_PEAK_REYNOLDS, L.S_AO_OPEN_AREA_CM2,
+           L.S_AO_PEAK_FLOW_ML_S)
+_UNSET = (L.S_AO_OPENING_TIME_S, L.S_AO_SURGE_WINDOW_S, A_SURGE_END, A_LAST_T, A_LAST_V, A_LAST_AR)
+_MINIMA = (L.S_LV_DIASTOLIC_PRESSURE_MMHG, L.S_LV_END_SYSTOLIC_VOLUME_ML,
+           L.S_RV_DIASTOLIC_PRESSURE_MMHG, L.S_RV_END_SYSTOLIC_VOLUME_ML,
+           L.S_SYSTEMIC_ARTERIAL_DIASTOLIC_MMHG, L.S_PULMONARY_ARTERIAL_DIASTOLIC_MMHG)
 
 
 @hot_kernel
@@ -85,10 +64,15 @@ def beat_reset(acc, area_ratio_open):
 
 # Extrema tracked with peak refinement: (summary slot of the maximum, of the minimum), -1: none.
 N_TRACKED = 10
-_TRACKED_MAX = (S_LV_SYS_P, S_LV_ED_V, S_RV_SYS_P, S_RV_ED_V, S_SAT_SYS, S_PAT_SYS,
-                S_AO_PEAK_DP, S_MI_PEAK_DP, S_PO_PEAK_DP, S_TI_PEAK_DP)
-_TRACKED_MIN = (S_LV_DIA_P, S_LV_ES_V, S_RV_DIA_P, S_RV_ES_V, S_SAT_DIA, S_PAT_DIA,
-                -1, -1, -1, -1)
+_TRACKED_MAX = (L.S_LV_SYSTOLIC_PRESSURE_MMHG, L.S_LV_END_DIASTOLIC_VOLUME_ML,
+                L.S_RV_SYSTOLIC_PRESSURE_MMHG, L.S_RV_END_DIASTOLIC_VOLUME_ML,
+                L.S_SYSTEMIC_ARTERIAL_SYSTOLIC_MMHG, L.S_PULMONARY_ARTERIAL_SYSTOLIC_MMHG,
+                L.S_AO_PEAK_GRADIENT_MMHG, L.S_MI_PEAK_GRADIENT_MMHG, L.S_PO_PEAK_GRADIENT_MMHG,
+                L.S_TI_PEAK_GRADIENT_MMHG)
+_TRACKED_MIN = (L.S_LV_DIASTOLIC_PRESSURE_MMHG, L.S_LV_END_SYSTOLIC_VOLUME_ML,
+                L.S_RV_DIASTOLIC_PRESSURE_MMHG, L.S_RV_END_SYSTOLIC_VOLUME_ML,
+                L.S_SYSTEMIC_ARTERIAL_DIASTOLIC_MMHG, L.S_PULMONARY_ARTERIAL_DIASTOLIC_MMHG, -1,
+                -1, -1, -1)
 # trail: the last three accepted points, rows oldest first; column 0 time, then the quantities.
 TRAIL_COLUMNS = 1 + N_TRACKED
 
@@ -196,14 +180,15 @@ def observe_aortic_jet(t, aux, row, p, c, acc):
     raw maximum of Q / (A_base A_r) over all forward flow is kept apart."""
     ar = aux[row, L.AUX_AR_AO]
     q_ao = aux[row, L.AUX_Q_AO]
-    acc[S_AO_OPEN_AREA] = max(acc[S_AO_OPEN_AREA], ar * c[L.AREA_BASE_AO] * 1e4)
-    acc[S_AO_PEAK_FLOW] = max(acc[S_AO_PEAK_FLOW], q_ao)
+    acc[L.S_AO_OPEN_AREA_CM2] = max(acc[L.S_AO_OPEN_AREA_CM2], ar * c[L.AREA_BASE_AO] * 1e4)
+    acc[L.S_AO_PEAK_FLOW_ML_S] = max(acc[L.S_AO_PEAK_FLOW_ML_S], q_ao)
     velocity = jet_velocity(q_ao, ar, c[L.AREA_BASE_AO])
     if q_ao > 0.0:
-        acc[S_AO_PEAK_V_INSTANT] = max(acc[S_AO_PEAK_V_INSTANT], velocity)
+        acc[L.S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S] = max(
+            acc[L.S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S], velocity)
         re = aux[row, L.AUX_RE_AO]
         if math.isfinite(re):
-            acc[S_AO_PEAK_RE] = max(acc[S_AO_PEAK_RE], re)
+            acc[L.S_AO_PEAK_REYNOLDS] = max(acc[L.S_AO_PEAK_REYNOLDS], re)
     last_t = acc[A_LAST_T]
     threshold = OPEN_AREA_FRACTION * acc[A_AREA_RATIO_OPEN]
     if acc[A_JET_PHASE] == JET_CLOSED and q_ao > 0.0 and ar >= threshold:
@@ -213,8 +198,8 @@ def observe_aortic_jet(t, aux, row, p, c, acc):
             t_open = last_t + (t - last_t) * (threshold - last_ar) / (ar - last_ar)
         e_lv = elastances(t_open, p, c)[1]
         window = opening_surge_period(e_lv, p[L.C_AS], p[L.L_AS], p[L.C_SAT])
-        acc[S_AO_OPENING_TIME] = t_open
-        acc[S_AO_SURGE_WINDOW] = window
+        acc[L.S_AO_OPENING_TIME_S] = t_open
+        acc[L.S_AO_SURGE_WINDOW_S] = window
         acc[A_SURGE_END] = t_open + window
         acc[A_JET_PHASE] = JET_SURGE
     if acc[A_JET_PHASE] == JET_SURGE and t >= acc[A_SURGE_END]:
@@ -223,11 +208,11 @@ def observe_aortic_jet(t, aux, row, p, c, acc):
             share = (acc[A_SURGE_END] - last_t) / (t - last_t)
             v_end = acc[A_LAST_V] + share * (velocity - acc[A_LAST_V])
         acc[A_DOPPLER_INTEGRAL] += BERNOULLI_FACTOR * v_end * v_end \
-            * acc[S_AO_SURGE_WINDOW] / 3.0
-        acc[S_AO_PEAK_V] = max(acc[S_AO_PEAK_V], v_end)
+            * acc[L.S_AO_SURGE_WINDOW_S] / 3.0
+        acc[L.S_AO_PEAK_VELOCITY_M_S] = max(acc[L.S_AO_PEAK_VELOCITY_M_S], v_end)
         acc[A_JET_PHASE] = JET_ESTABLISHED
     if acc[A_JET_PHASE] == JET_ESTABLISHED and q_ao > 0.0:
-        acc[S_AO_PEAK_V] = max(acc[S_AO_PEAK_V], velocity)
+        acc[L.S_AO_PEAK_VELOCITY_M_S] = max(acc[L.S_AO_PEAK_VELOCITY_M_S], velocity)
     acc[A_LAST_T] = t
     acc[A_LAST_V] = velocity
     acc[A_LAST_AR] = ar
@@ -253,13 +238,13 @@ def beat_integrate(quadratures, t, h, dp_start, dp_end, acc):
     time; the step runs from t to t + h. The squared jet velocity counts from the end of the
     opening-surge window on (observe_aortic_jet), the share of the step past it where the
     window ends inside the step."""
-    acc[S_STROKE_VOLUME] += quadratures[L.AUX_Q_AO]
-    acc[S_MI_VOLUME] += quadratures[L.AUX_Q_MI]
-    acc[S_PO_VOLUME] += quadratures[L.AUX_Q_PO]
-    acc[S_TI_VOLUME] += quadratures[L.AUX_Q_TI]
-    acc[S_AO_FORWARD_TIME] += h * forward_fraction(dp_start, dp_end)
+    acc[L.S_STROKE_VOLUME_ML] += quadratures[L.AUX_Q_AO]
+    acc[L.S_MI_NET_VOLUME_ML] += quadratures[L.AUX_Q_MI]
+    acc[L.S_PO_NET_VOLUME_ML] += quadratures[L.AUX_Q_PO]
+    acc[L.S_TI_NET_VOLUME_ML] += quadratures[L.AUX_Q_TI]
+    acc[L.S_AO_FORWARD_TIME_S] += h * forward_fraction(dp_start, dp_end)
     acc[A_FORWARD_DP] += quadratures[L.AUX_FORWARD_DP_AO]
-    acc[S_AO_FORWARD_VOLUME] += quadratures[L.AUX_FORWARD_Q_AO]
+    acc[L.S_AO_FORWARD_VOLUME_ML] += quadratures[L.AUX_FORWARD_Q_AO]
     v2 = quadratures[L.AUX_FORWARD_V2_AO]
     if acc[A_JET_PHASE] == JET_ESTABLISHED:
         acc[A_DOPPLER_INTEGRAL] += BERNOULLI_FACTOR * v2
@@ -273,17 +258,18 @@ def beat_finalize(acc, period, out):
     """The beat's summary vector (length N_SUMMARIES) from its accumulator."""
     for i in range(N_SUMMARIES):
         out[i] = acc[i]
-    out[S_CARDIAC_OUTPUT] = acc[S_STROKE_VOLUME] * 60.0 / period / 1000.0
-    if acc[S_AO_FORWARD_TIME] > 0.0:
-        out[S_AO_MEAN_DP] = acc[A_FORWARD_DP] / acc[S_AO_FORWARD_TIME]
+    out[L.S_CARDIAC_OUTPUT_L_MIN] = acc[L.S_STROKE_VOLUME_ML] * 60.0 / period / 1000.0
+    if acc[L.S_AO_FORWARD_TIME_S] > 0.0:
+        out[L.S_AO_MEAN_GRADIENT_MMHG] = acc[A_FORWARD_DP] / acc[L.S_AO_FORWARD_TIME_S]
     else:
-        out[S_AO_MEAN_DP] = math.nan
-    if acc[A_JET_PHASE] == JET_ESTABLISHED and acc[S_AO_FORWARD_TIME] > 0.0:
-        out[S_DOPPLER_MEAN_DP] = acc[A_DOPPLER_INTEGRAL] / acc[S_AO_FORWARD_TIME]
+        out[L.S_AO_MEAN_GRADIENT_MMHG] = math.nan
+    if acc[A_JET_PHASE] == JET_ESTABLISHED and acc[L.S_AO_FORWARD_TIME_S] > 0.0:
+        out[L.S_DOPPLER_MEAN_GRADIENT_MMHG] = acc[A_DOPPLER_INTEGRAL] / acc[L.S_AO_FORWARD_TIME_S]
     else:  # no flow established in the beat: no Doppler reading
-        out[S_DOPPLER_MEAN_DP] = math.nan
-        out[S_AO_PEAK_V] = math.nan
-    for i in (S_AO_PEAK_V, S_AO_PEAK_V_INSTANT, S_AO_PEAK_RE):
+        out[L.S_DOPPLER_MEAN_GRADIENT_MMHG] = math.nan
+        out[L.S_AO_PEAK_VELOCITY_M_S] = math.nan
+    for i in (L.S_AO_PEAK_VELOCITY_M_S, L.S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S,
+              L.S_AO_PEAK_REYNOLDS):
         if out[i] == -math.inf:
             out[i] = math.nan
 

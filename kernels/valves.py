@@ -7,7 +7,7 @@ import math
 
 from numba import njit
 
-from kernels.colebrook import solve_reynolds
+from popsim.kernels.colebrook import solve_reynolds
 
 PASCAL_PER_MMHG = 400.0 / 3.0  # the paper's 133.3...
 

@@ -1,8 +1,27 @@
-"""popsim: population simulator of aortic stenosis (Laubscher, Liebenberg & Herbst 2022)."""
+"""popsim: population simulator of aortic stenosis (Laubscher, Liebenberg & Herbst 2022).
+
+``import popsim`` is light: the Numba kernels, pandas and the library load when first used.
+"""
 
 __version__ = "0.2.0"
 
+import importlib.util as _util  # noqa: E402
+import pathlib as _pathlib  # noqa: E402
+
 from popsim.errors import InputError  # noqa: E402
-from popsim.simulate import SimulationResult, simulate  # noqa: E402
+
+# A source checkout keeps kernels/, cohorts/ and cli.py beside popsim/ (pyproject.toml maps them
+# into the package): importing it from there needs an editable install.
+if not (_pathlib.Path(__file__).parent / "kernels").is_dir() and \
+        _util.find_spec("popsim.kernels") is None:
+    raise ImportError("popsim is imported from its source tree, which needs an editable "
+                      "install: pip install -e .  (or run from another folder)")
 
 __all__ = ["InputError", "SimulationResult", "simulate", "__version__"]
+
+
+def __getattr__(name):
+    if name in ("simulate", "SimulationResult"):
+        from popsim import simulation
+        return getattr(simulation, name)
+    raise AttributeError(f"module 'popsim' has no attribute {name!r}")

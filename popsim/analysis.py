@@ -9,7 +9,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from cohorts.grades import GRADES
+from popsim.cohorts.grades import GRADES
 from popsim.errors import InputError
 
 QUANTITIES = ("ao_mean_gradient_mmhg", "doppler_mean_gradient_mmhg", "ao_peak_gradient_mmhg",

@@ -14,18 +14,19 @@ from typing import Callable
 import numba
 import numpy as np
 
-from cohorts.grades import GRADE_SOURCE, GRADES, band_midpoint, check_grade
-from cohorts.sampler import sample, sample_body
-from cohorts.spec import CohortSpec, load_spec
-from cohorts.timing import ActivationTiming, draw_spread
-from kernels import layout
+from popsim.cohorts.grades import GRADE_SOURCE, GRADES, band_midpoint, check_grade
+from popsim.cohorts.sampler import sample, sample_body
+from popsim.cohorts.spec import CohortSpec, load_spec
+from popsim.cohorts.timing import ActivationTiming, draw_spread
+from popsim.kernels import layout
 from popsim import __version__
 from popsim.body import BODY_SIZE_NAMES
 from popsim.engine import BEATS_LIMIT, SolverSettings, run_cohort, run_member_with_waveform
 from popsim.errors import InputError, PopsimWarning
 from popsim.model import (
-    CASES, OPENING_PARAMETERS, VALVE_MODELS, angle_of_area_ratio, base_area_cm2, check_case,
+    CASES, OPENING_PARAMETERS, angle_of_area_ratio, base_area_cm2, check_case,
 )
+from popsim.valve_models import valve_model_code
 from popsim.parameters import (
     PARAMETER_INDEX, PARAMETER_TABLE, PARAMETERS, default_vector,
 )
@@ -85,8 +86,7 @@ class CohortRequest:
             check_grade(self.grade)
         else:
             check_case(self.case)
-        if self.valve.upper() not in VALVE_MODELS:
-            raise InputError("valve", "one of M1, M2, M3", self.valve)
+        valve_model_code(self.valve)
         if not _is_integer(self.seed) or not 0 <= self.seed < 2**63:
             raise InputError("seed", "an integer in [0, 2^63)", self.seed)
         for name, value in self.sets.items():
@@ -112,7 +112,7 @@ class CohortRequest:
 
     @property
     def valve_code(self) -> int:
-        return VALVE_MODELS[self.valve.upper()]
+        return valve_model_code(self.valve)
 
     @property
     def groups(self) -> list[str]:

@@ -76,7 +76,7 @@ def code_identity() -> str:
     libraries' versions. Client and workers must agree, or the dataset could mix rows of
     different code."""
     digest = hashlib.sha256()
-    for package in ("popsim", "kernels", "cohorts"):
+    for package in ("popsim", "popsim.kernels", "popsim.cohorts"):
         folder = Path(importlib.util.find_spec(package).origin).parent
         for source in sorted(folder.glob("*.py")):
             digest.update(f"{package}/{source.name}".encode() + source.read_bytes())
@@ -135,7 +135,7 @@ class LeaveInterruptsToTheClient(WorkerPlugin):
 def worker_stats() -> dict:
     """For tests and diagnostics, run with ``client.run``: partitions this worker process
     ran, and how often the cohort kernel was compiled or loaded from the disk cache."""
-    from kernels.cohort import simulate_cohort
+    from popsim.kernels.cohort import simulate_cohort
 
     stats = simulate_cohort.stats
     return {"pid": os.getpid(), "partitions": _PARTITIONS_RUN,

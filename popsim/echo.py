@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from kernels.summary import BERNOULLI_FACTOR
+from popsim.kernels.summary import BERNOULLI_FACTOR
 from popsim.body import BSA_FORMULA, body_surface_area
 
 GORLIN_CONSTANT = 44.3           # Gorlin: area = Q / (44.3 sqrt(MG)), Q mL/s, MG mmHg, cm^2

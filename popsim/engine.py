@@ -6,12 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kernels import layout
-from kernels.cohort import allocate_outputs, simulate_cohort
-from kernels.integrate import N_WAVE_COLUMNS, simulate_member
-from kernels.summary import N_SUMMARIES
-from kernels.tableaus import METHODS
+from popsim.kernels import layout
+from popsim.kernels.cohort import allocate_outputs, simulate_cohort
+from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
+from popsim.kernels.summary import N_SUMMARIES
+from popsim.kernels.tableaus import METHODS
 from popsim.errors import InputError
+from popsim.tables import STATUSES
 
 DEFAULT_RTOL = 1e-4   # the paper's setting
 DEFAULT_ATOL = 1e-6
@@ -98,7 +99,7 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
     p = np.ascontiguousarray(vector, dtype=np.float64)
     summary = np.full(N_SUMMARIES, np.nan)
     previous = np.full(N_SUMMARIES, np.nan)
-    counters = np.zeros(4, dtype=np.int64)
+    counters = np.zeros(layout.N_COUNTERS, dtype=np.int64)
     wave = np.empty((max_rows, N_WAVE_COLUMNS))
     wave_count = np.zeros(1, dtype=np.int64)
     y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
@@ -114,12 +115,11 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
                 wave=wave[: wave_count[0]])
 
 
-STATUS_NAMES = {layout.STATUS_OK: "ok", layout.STATUS_NOT_CONVERGED: "not_converged"}
-
-
 def status_name(code: int) -> str:
-    return STATUS_NAMES.get(int(code), "failed")
+    """The row's status column of kernel status ``code`` (popsim.tables.STATUSES)."""
+    return STATUSES[int(code)].outcome
 
 
 def status_detail(code: int) -> str:
-    return layout.STATUS_REASONS[int(code)]
+    """The row's status_detail column: why a member failed or did not converge."""
+    return STATUSES[int(code)].reason

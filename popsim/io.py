@@ -15,7 +15,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import popsim
-from popsim.simulate import WAVEFORM_UNITS
+from popsim.simulation import WAVEFORM_UNITS
 
 
 def _unit_of_waveform_column(name: str) -> str:

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from kernels import layout
+from popsim.kernels import layout
 from popsim.body import BODY_SIZE_NAMES
 from popsim.engine import (
     BEATS_LIMIT, SolverSettings, run_member_with_waveform, status_detail, status_name,
@@ -18,8 +18,8 @@ from popsim.errors import InputError
 from popsim.model import VALVE_MODELS
 from popsim.parameters import PARAMETER_NAMES, check_vector
 from popsim.results import START_PREFIX
-from popsim.simulate import SimulationResult, waveform_frame
-from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
+from popsim.simulation import SimulationResult, waveform_frame
+from popsim.tables import COUNTER_NAMES, SUMMARY_NAMES
 
 
 def read_member(reference: str) -> tuple[dict, dict]:

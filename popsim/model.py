@@ -1,4 +1,6 @@
-"""Valve models, stenosis cases and the relation between aortic opening area and stop angle."""
+"""The paper's stenosis cases and the relation between aortic opening area and stop angle.
+
+Base layer: plain Python and numpy, no kernels."""
 
 from __future__ import annotations
 
@@ -6,15 +8,15 @@ import math
 
 import numpy as np
 
-from kernels import layout
 from popsim.errors import InputError
 from popsim.parameters import PARAMETER_INDEX, PARAMETERS, check_vector, default_vector
+from popsim.valve_models import VALVE_MODEL_TABLE, valve_model_code  # noqa: F401
 
-VALVE_MODELS = {"M1": layout.M1, "M2": layout.M2, "M3": layout.M3}
+# The kernels' code of each valve model, by name.
+VALVE_MODELS = {model.name: code for code, model in enumerate(VALVE_MODEL_TABLE)}
 # The aortic opening, which a cohort's grade, case or area sets (set_aortic_opening): a cohort
 # refuses them as --set or as a definition's parameters rather than drop them.
 OPENING_PARAMETERS = ("ar_max_ao", "theta_max_ao")
-STATE_NAMES = layout.STATE_NAMES
 
 # Table cases of the paper: description, valve area [cm^2], Ar_max,AO (M1), theta_max,AO [deg].
 CASES = {
@@ -24,13 +26,6 @@ CASES = {
     4: ("very severe", 0.64, 0.1333, 43.2),
     5: ("critical", 0.43, 0.0899, 38.8),
 }
-
-
-def valve_model_code(name: str) -> int:
-    key = str(name).upper()
-    if key not in VALVE_MODELS:
-        raise InputError("valve", "one of M1, M2, M3", name)
-    return VALVE_MODELS[key]
 
 
 def check_case(case: int) -> int:
@@ -58,7 +53,8 @@ def base_area_cm2(d_base_mm: float) -> float:
 
 
 def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
-    """Make the aortic valve open to area_cm2 = A_base A_r: A_r for M1, theta_max for M2/M3."""
+    """Make the aortic valve open to area_cm2 = A_base A_r: both opening parameters are set,
+    ar_max_ao (read by a model without leaflets) and theta_max_ao (by one with leaflets)."""
     d_base = float(vector[PARAMETER_INDEX["d_base_ao"]])
     a_base = base_area_cm2(d_base)
     theta_ref = float(vector[PARAMETER_INDEX["theta_reference"]])

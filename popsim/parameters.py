@@ -1,7 +1,8 @@
 """The paper's parameters as data: value, unit, source and allowed range of every model input.
 
-Rows are in the order of the kernels' parameter index (kernels/layout.py); one member's
-parameters are one column of ``params[parameter, member]``.
+The kernels' parameter rows follow this table (kernels/layout.py derives the index ``NAME`` of
+each parameter ``name`` from it); one member's parameters are one column of
+``params[parameter, member]``. To add a parameter, add its row here. Base layer: no numba.
 """
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kernels import layout
 from popsim.errors import InputError
+from popsim.tables import VALVES
 
 PAPER = "Laubscher, Liebenberg & Herbst 2022, Med. Eng. Phys. 106:103838"
 HEART = f"{PAPER}, Table heart_table_a (Bozkurt 2019; Korakianitis & Shi 2006)"
@@ -60,7 +61,7 @@ def _p(name, value, unit, source, description, low=0.0, high=INF, low_inclusive=
 
 def _valves(prefix, values, unit, source, description, low=0.0, high=INF):
     return [_p(f"{prefix}_{v}", x, unit, source, f"{description}, {v.upper()}", low, high)
-            for v, x in zip(layout.VALVE_NAMES, values)]
+            for v, x in zip(VALVES, values)]
 
 
 PARAMETER_TABLE: tuple[Parameter, ...] = tuple([
@@ -161,7 +162,7 @@ def check_vector(vector: np.ndarray) -> None:
     get = lambda name: float(vector[PARAMETER_INDEX[name]])  # noqa: E731
     if not get("t1_fraction") < get("t2_fraction"):
         raise InputError("t1_fraction", "below t2_fraction", get("t1_fraction"))
-    for v in layout.VALVE_NAMES:
+    for v in VALVES:
         if not get(f"theta_min_{v}") < get(f"theta_max_{v}"):
             raise InputError(f"theta_min_{v}", f"below theta_max_{v}", get(f"theta_min_{v}"))
     for v in ("ao", "po"):

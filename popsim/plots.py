@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from cohorts.grades import GRADES  # noqa: E402
+from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.echo import FLOW_GRADIENT_CLASSES, THRESHOLDS  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
 

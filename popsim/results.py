@@ -21,9 +21,9 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from kernels import layout
-from cohorts.spec import CohortSpec, load_spec
-from cohorts.timing import ActivationTiming
+from popsim.kernels import layout
+from popsim.cohorts.spec import CohortSpec, load_spec
+from popsim.cohorts.timing import ActivationTiming
 from popsim.body import BODY_SIZE, BODY_SIZE_NAMES
 from popsim.cohort import CohortRequest, Members, describe
 from popsim.echo import ECHO_COLUMNS, echo_measures
@@ -31,7 +31,7 @@ from popsim.engine import status_detail, status_name
 from popsim.errors import InputError, PopsimWarning
 from popsim.io import provenance, write_table_atomically
 from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, PARAMETERS
-from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES, SUMMARY_UNITS
+from popsim.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES, SUMMARY_UNITS
 
 MANIFEST = "manifest.json"
 START_PREFIX = "start_"
@@ -43,9 +43,7 @@ def column_units() -> dict[str, str]:
              "beat_to_beat_change": "1", "area_cm2": "cm2"}
     units.update({name: BODY_SIZE[name].unit for name in BODY_SIZE_NAMES})
     units.update({name: PARAMETERS[name].unit for name in PARAMETER_NAMES})
-    state_units = {"v": "mL", "p": "mmHg", "q": "mL/s", "theta": "rad", "omega": "rad/s"}
-    for name in layout.STATE_NAMES:
-        units[START_PREFIX + name] = state_units[name.split("_")[0]]
+    units.update({START_PREFIX + row.name: row.unit for row in STATES})
     units.update(SUMMARY_UNITS)
     units.update({name: "1" for name in COUNTER_NAMES})
     units.update({name: unit for name, (unit, _) in ECHO_COLUMNS.items()})

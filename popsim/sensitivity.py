@@ -15,7 +15,7 @@ import pandas as pd
 from SALib.analyze import sobol as sobol_analyze
 from SALib.sample import sobol as sobol_sample
 
-from cohorts.spec import CohortSpec
+from popsim.cohorts.spec import CohortSpec
 from popsim.body import complete_body
 from popsim.cohort import (
     CohortRequest, Members, check_members, group_starts, run_chunk, set_activation_timing,
@@ -23,7 +23,7 @@ from popsim.cohort import (
 )
 from popsim.errors import InputError, RunFailed
 from popsim.parameters import PARAMETER_INDEX, default_vector
-from popsim.summaries import SUMMARY_NAMES
+from popsim.tables import SUMMARY_NAMES
 
 OUTPUTS = ("ao_mean_gradient_mmhg", "ao_peak_velocity_m_s")
 

@@ -17,8 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from cohorts.grades import GRADES  # noqa: E402
-from cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec  # noqa: E402
+from popsim.cohorts.grades import GRADES  # noqa: E402
+from popsim.cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec  # noqa: E402
 from popsim import simulate  # noqa: E402
 from popsim.cohort import CohortRequest  # noqa: E402
 from popsim.runner import run_to_parquet  # noqa: E402

@@ -82,7 +82,7 @@ import json, sys, time
 import numba
 import numpy as np
 numba.set_num_threads(1)
-from kernels import layout as L
+from popsim.kernels import layout as L
 from popsim.engine import SolverSettings, run_cohort
 from popsim.model import patient_vector
 settings = SolverSettings(rtol=1e-5, atol=1e-7)

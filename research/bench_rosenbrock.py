@@ -20,9 +20,9 @@ import time
 import numba
 import numpy as np
 
-from kernels import layout as L
+from popsim.kernels import layout as L
 from rosenbrock import rosenbrock_beats, tableau_args  # research/rosenbrock.py, beside this
-from popsim.benchmark import state_error
+from popsim.bench.comparison import state_error
 from popsim.engine import SolverSettings, run_cohort
 from popsim.model import CASES
 from popsim.parameters import PARAMETER_INDEX, default_vector

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kernels import layout as L
+from popsim.kernels import layout as L
 from popsim.cohort import CohortRequest, build_members, conform_starts, cycle_state_fit, pilot_count
 from popsim.engine import run_cohort
 

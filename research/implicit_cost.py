@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from kernels import layout as L
-from kernels.constants import member_constants_py
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants_py
 from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
 from popsim.model import patient_vector
 

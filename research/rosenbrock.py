@@ -21,13 +21,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from kernels import layout as L
-from kernels.constants import member_constants
-from kernels.heart import elastances
-from kernels.integrate import beat_breakpoints, start_state
-from kernels.jit import hot_kernel
-from kernels.rhs import rhs
-from kernels.stepper import MAX_SHRINK, all_finite, scaled_error_norm, step_factor
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants
+from popsim.kernels.heart import elastances
+from popsim.kernels.integrate import beat_breakpoints, start_state
+from popsim.kernels.jit import hot_kernel
+from popsim.kernels.rhs import rhs
+from popsim.kernels.stepper import MAX_SHRINK, all_finite, scaled_error_norm, step_factor
 
 
 class RosenbrockTableau(NamedTuple):

@@ -19,10 +19,11 @@ import argparse
 
 import numpy as np
 
-from kernels import layout as L
-from kernels.constants import member_constants_py
-from kernels.external import rhs_vector
-from popsim.benchmark import popsim_final_state, scipy_member, state_error, time_popsim
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants_py
+from popsim.bench.scipy_solver import rhs_vector
+from popsim.bench.comparison import popsim_final_state, state_error, time_popsim
+from popsim.bench.scipy_solver import scipy_member
 from popsim.engine import SolverSettings, run_member_with_waveform
 from popsim.model import patient_vector
 

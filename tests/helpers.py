@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_popsim(*args, cwd=None, env=None):
     """`popsim ARGS...` through cli.main, with the repository importable from ``cwd``."""
-    environment = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
-    return subprocess.run([sys.executable, "-c", "import cli; cli.main()", *map(str, args)],
+    environment = dict(os.environ, **(env or {}))
+    return subprocess.run([sys.executable, "-m", "popsim", *map(str, args)],
                           capture_output=True, text=True, timeout=900, cwd=cwd,
                           env=environment)
 
@@ -22,7 +22,7 @@ def run_cli(args, cwd):
     import contextlib
     import io
 
-    import cli
+    from popsim import cli
     stdout, stderr = io.StringIO(), io.StringIO()
     here = os.getcwd()
     os.chdir(cwd)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import ROOT, run_popsim
+from helpers import run_popsim
 from SALib.test_functions import Ishigami
 
 from popsim.analysis import describe
@@ -150,9 +150,9 @@ def test_plot_commands_write_images_with_their_axes(sweep_file, tmp_path, kind, 
     args = ["plot", kind] + ([str(sweep_file)] if needs_results else ["--case", "3"])
     env_rc = tmp_path / "matplotlibrc"
     env_rc.write_text("svg.fonttype: none\n")
-    run = subprocess.run([sys.executable, "-c", "import cli; cli.main()", *args, "--out",
+    run = subprocess.run([sys.executable, "-m", "popsim", *args, "--out",
                           str(out)], capture_output=True, text=True, timeout=900,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT), MATPLOTLIBRC=str(env_rc)))
+                         env=dict(os.environ, MATPLOTLIBRC=str(env_rc)))
     assert run.returncode == 0, run.stderr
     text = _svg_text(out)
     for label in labels:
@@ -166,10 +166,10 @@ def test_gradient_area_coloured_by_flow_gradient_class(sweep_file, tmp_path):
     out = tmp_path / "classes.svg"
     env_rc = tmp_path / "matplotlibrc"
     env_rc.write_text("svg.fonttype: none\n")
-    run = subprocess.run([sys.executable, "-c", "import cli; cli.main()", "plot", "gradient-area",
+    run = subprocess.run([sys.executable, "-m", "popsim", "plot", "gradient-area",
                           str(sweep_file), "--color-by", "flow_gradient_class", "--out", str(out)],
                          capture_output=True, text=True, timeout=900,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT), MATPLOTLIBRC=str(env_rc)))
+                         env=dict(os.environ, MATPLOTLIBRC=str(env_rc)))
     assert run.returncode == 0, run.stderr
     classes = set(pd.read_parquet(sweep_file).flow_gradient_class) - {""}
     assert classes and all(name in _svg_text(out) for name in classes)

@@ -7,7 +7,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import run_popsim
 
-from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
+from popsim.tables import COUNTER_NAMES, SUMMARY_NAMES
 
 
 popsim = run_popsim

@@ -7,12 +7,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from kernels import layout as L
-from kernels.constants import member_constants_py
-from kernels.summary import (
-    N_ACCUMULATORS, N_SUMMARIES, S_AO_FORWARD_TIME, S_AO_OPENING_TIME, S_AO_PEAK_V,
-    S_AO_PEAK_V_INSTANT, S_AO_SURGE_WINDOW, S_DOPPLER_MEAN_DP, beat_finalize, beat_integrate,
-    beat_reset, observe_aortic_jet, opening_surge_period,
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants_py
+from popsim.kernels.layout import (
+    S_AO_FORWARD_TIME_S, S_AO_OPENING_TIME_S, S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S,
+    S_AO_PEAK_VELOCITY_M_S, S_AO_SURGE_WINDOW_S, S_DOPPLER_MEAN_GRADIENT_MMHG,
+)
+from popsim.kernels.summary import (
+    N_ACCUMULATORS, N_SUMMARIES, beat_finalize, beat_integrate, beat_reset, observe_aortic_jet,
+    opening_surge_period,
 )
 from popsim import simulate
 from popsim.body import body_surface_area, complete_body
@@ -104,16 +107,17 @@ def test_a_surge_before_the_peak_is_excluded_and_the_envelope_peak_read():
     window = surge_window_at(t_open)
     e = envelope(1.3, T_FIRST_FLOW + 0.06, 0.25)  # the peak 1.3 window lengths after opening
     out, _, v = read_trace(lambda t: e(t) + surge(6.0, window)(t))
-    assert out[S_AO_OPENING_TIME] == pytest.approx(t_open, abs=1e-12)
-    assert out[S_AO_SURGE_WINDOW] == pytest.approx(window, rel=1e-12)
-    assert out[S_AO_PEAK_V_INSTANT] == pytest.approx(v.max()) and v.max() > 2.5
-    assert out[S_AO_PEAK_V] == pytest.approx(1.3, rel=1e-4)
+    assert out[S_AO_OPENING_TIME_S] == pytest.approx(t_open, abs=1e-12)
+    assert out[S_AO_SURGE_WINDOW_S] == pytest.approx(window, rel=1e-12)
+    assert out[S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S] == pytest.approx(v.max()) and v.max() > 2.5
+    assert out[S_AO_PEAK_VELOCITY_M_S] == pytest.approx(1.3, rel=1e-4)
 
 
 def test_without_a_surge_the_reading_is_the_raw_maximum():
     e = envelope(4.5, T_FIRST_FLOW + 0.1, 0.3)
     out, _, v = read_trace(e)
-    assert out[S_AO_PEAK_V] == out[S_AO_PEAK_V_INSTANT] == pytest.approx(v.max())
+    assert out[S_AO_PEAK_VELOCITY_M_S] == out[S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S] == \
+        pytest.approx(v.max())
 
 
 def test_where_surge_and_peak_merge_the_reading_is_the_envelope_at_the_window_end():
@@ -123,7 +127,7 @@ def test_where_surge_and_peak_merge_the_reading_is_the_envelope_at_the_window_en
     window = surge_window_at(t_open)
     e = envelope(2.0, T_FIRST_FLOW + 0.7 * window, 0.2)
     at_end = float(e(np.array([t_open + window]))[0])
-    readings = [read_trace(lambda t, a=a: e(t) + surge(a, window)(t))[0][S_AO_PEAK_V]
+    readings = [read_trace(lambda t, a=a: e(t) + surge(a, window)(t))[0][S_AO_PEAK_VELOCITY_M_S]
                 for a in (2.0, 0.5, 0.05, 0.0)]
     for reading in readings:
         assert reading == pytest.approx(at_end, rel=2e-3)
@@ -138,10 +142,10 @@ def test_doppler_mean_gradient_traces_a_line_across_the_window():
     established = t >= t_open + window
     v_end = float(e(np.array([t_open + window]))[0])
     tail = np.trapezoid(4 * v[established] ** 2, t[established])
-    forward_time = out[S_AO_FORWARD_TIME]
+    forward_time = out[S_AO_FORWARD_TIME_S]
     assert forward_time == pytest.approx(0.25, abs=DT)
     expected = (4 * v_end ** 2 * window / 3 + tail) / forward_time
-    assert out[S_DOPPLER_MEAN_DP] == pytest.approx(expected, rel=3e-3)
+    assert out[S_DOPPLER_MEAN_GRADIENT_MMHG] == pytest.approx(expected, rel=3e-3)
 
 
 # ------------------------------------------------------------------ the goals on the model

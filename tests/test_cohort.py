@@ -13,11 +13,11 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from helpers import ROOT, run_popsim
+from helpers import run_popsim
 
-from cohorts.sampler import sample
-from cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec
-from kernels import layout as L
+from popsim.cohorts.sampler import sample
+from popsim.cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec
+from popsim.kernels import layout as L
 from popsim.cohort import (
     MIN_PILOTS, QUADRATIC_MIN_PILOTS, CohortRequest, build_members, circulating_volume,
     design_matrix, pilot_count, run_chunk, start_volume,
@@ -29,7 +29,7 @@ from popsim.results import chunk_table
 from popsim.runner import run_to_parquet
 from popsim.body import BODY_SIZE_NAMES
 from popsim.echo import ECHO_COLUMNS, FLOW_GRADIENT_CLASSES
-from popsim.summaries import SUMMARY_NAMES
+from popsim.tables import SUMMARY_NAMES
 
 
 
@@ -93,8 +93,8 @@ def test_killed_run_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
     assert whole.returncode == 0, whole.stderr
     out = tmp_path / "killed.parquet"
     parts = tmp_path / "killed.parquet.parts"
-    proc = subprocess.Popen([sys.executable, "-c", "import cli; cli.main()", *args, "--out",
-                             str(out)], env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    proc = subprocess.Popen([sys.executable, "-m", "popsim", *args, "--out",
+                             str(out)], env=dict(os.environ),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and len(list(parts.glob("chunk-*.parquet"))) < 2:

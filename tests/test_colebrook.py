@@ -5,7 +5,7 @@ import math
 import mpmath
 import pytest
 
-from kernels.colebrook import (
+from popsim.kernels.colebrook import (
     REYNOLDS_LAMINAR_LIMIT, X_LAMINAR_LIMIT, colebrook_friction_factor, colebrook_reynolds,
     friction_factor, solve_reynolds,
 )

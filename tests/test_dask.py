@@ -14,7 +14,7 @@ import pandas as pd
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
-from helpers import ROOT, run_popsim
+from helpers import run_popsim
 
 distributed = pytest.importorskip("distributed")  # CI installs it: popsim[test] includes dask
 
@@ -270,21 +270,22 @@ def test_bad_dask_options_are_one_line_exit_2(tmp_path, args, option):
 def test_without_dask_installed_the_error_says_how_to_install_it(tmp_path):
     # distributed made unimportable, as on an install without the extra
     run = subprocess.run([sys.executable, "-c", "import sys; sys.modules['distributed'] = None; "
-                          "import cli; cli.main()", "cohort", "--n", "4", "--scheduler", "dask",
+                          "from popsim.cli import main; main()", "cohort", "--n", "4",
+                          "--scheduler", "dask",
                           "--quiet"], capture_output=True, text=True, cwd=tmp_path, timeout=300,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                         env=dict(os.environ))
     assert run.returncode == 2, run.stderr
     assert "--scheduler" in run.stderr and 'pip install "popsim[dask]"' in run.stderr
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_local_run_does_not_import_dask(tmp_path):
-    code = ("import sys, cli; from pathlib import Path; "
+    code = ("import sys; from popsim import cli; from pathlib import Path; "
             "cli._run_request(dict(n=2, grade='severe'), 'M1', 0, None, [], "
             "Path(sys.argv[1]), False, None, 1e-3, 3, 1e-5, 1e-7, 'limit-cycle', 2, True); "
             "assert 'distributed' not in sys.modules and 'dask' not in sys.modules")
     run = subprocess.run([sys.executable, "-c", code, str(tmp_path / "a.parquet")],
                          capture_output=True, text=True, timeout=300,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                         env=dict(os.environ))
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "a.parquet").is_file()

@@ -1,11 +1,11 @@
-"""The jump to the limit cycle (kernels/integrate.py, extrapolate_to_cycle): minimal polynomial
+"""The jump to the limit cycle (kernels/cycle.py, extrapolate_to_cycle): minimal polynomial
 extrapolation over beat starts, on linear beat maps whose fixed point is known."""
 
 import numpy as np
 import pytest
 
-from kernels import layout as L
-from kernels.integrate import EXTRAPOLATION_MODES, extrapolate_to_cycle
+from popsim.kernels import layout as L
+from popsim.kernels.cycle import EXTRAPOLATION_MODES, extrapolate_to_cycle
 
 N = L.N_CIRCULATION_STATES
 

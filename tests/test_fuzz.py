@@ -22,8 +22,8 @@ from helpers import run_cli
 from hypothesis import given
 from hypothesis import strategies as st
 
-from cohorts.grades import GRADES
-from cohorts.spec import DEFAULT_SPEC, parse_spec
+from popsim.cohorts.grades import GRADES
+from popsim.cohorts.spec import DEFAULT_SPEC, parse_spec
 from popsim.cohort import CohortRequest, sample_members
 from popsim.errors import InputError
 from popsim.parameters import PARAMETER_NAMES, PARAMETERS

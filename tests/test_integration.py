@@ -5,8 +5,8 @@ import numba
 import numpy as np
 import pytest
 
-from kernels import layout as L
-from kernels.events import RELEASE_HYSTERESIS
+from popsim.kernels import layout as L
+from popsim.kernels.events import RELEASE_HYSTERESIS
 from popsim import simulate
 from popsim.engine import SolverSettings, run_cohort
 from popsim.model import patient_vector

@@ -1,20 +1,76 @@
-"""The installed package carries what the commands need (a non-editable install once lacked
-the default cohort definition)."""
+"""What installing popsim puts into site-packages: one package, ``popsim``, with everything the
+commands need, its layers importing one way only, and ``import popsim`` light."""
 
+import shutil
 import subprocess
 import sys
 import zipfile
 
+import pytest
+
 from helpers import ROOT
 
 
-def test_wheel_contains_the_modules_and_the_default_cohort(tmp_path):
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("wheel")
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps",
-                            "--quiet", "-w", str(tmp_path)], capture_output=True, text=True,
-                           timeout=600)
+                            "--quiet", "-w", str(folder)],
+                           capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stderr
-    wheel = next(tmp_path.glob("popsim-*.whl"))
-    names = set(zipfile.ZipFile(wheel).namelist())
-    for needed in ("cli.py", "popsim/cohort.py", "kernels/rhs.py",
-                   "cohorts/adult_aortic_stenosis.toml", "cohorts/spec.py"):
+    return next(folder.glob("popsim-*.whl"))
+
+
+@pytest.fixture(scope="module")
+def unpacked(wheel, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("site")
+    zipfile.ZipFile(wheel).extractall(folder)
+    return folder
+
+
+def test_the_wheel_installs_one_top_level_package(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    top = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
+    assert top == {"popsim"}
+    for needed in ("popsim/cli.py", "popsim/__main__.py", "popsim/cohort.py",
+                   "popsim/kernels/rhs.py", "popsim/kernels/layout.py",
+                   "popsim/cohorts/adult_aortic_stenosis.toml", "popsim/cohorts/spec.py",
+                   "popsim/bench/comparison.py", "popsim/tables.py", "popsim/valve_models.py"):
         assert needed in names, needed
+    entry_points = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
+    assert "popsim = popsim.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()
+
+
+def test_imports_point_down_the_layers_only(unpacked):
+    # lint-imports reads the contracts of pyproject.toml ([tool.importlinter]) and builds its
+    # graph from the package as installed (the repository maps kernels/ and cohorts/ into it)
+    lint = shutil.which("lint-imports")
+    assert lint, "import-linter is a test dependency (popsim[test])"
+    run = subprocess.run([lint, str(ROOT / "pyproject.toml"), "--no-cache"],
+                         capture_output=True, text=True, cwd=unpacked, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "0 broken" in run.stdout
+
+
+LIGHT = ["popsim", "popsim.errors", "popsim.tables", "popsim.parameters", "popsim.valve_models",
+         "popsim.model", "popsim.body", "popsim.cohorts.grades", "popsim.cohorts.spec",
+         "popsim.cohorts.sampler"]
+
+
+@pytest.mark.parametrize("module", LIGHT)
+def test_the_base_layer_loads_no_heavy_library(module, unpacked):
+    code = (f"import sys, {module}; "
+            "heavy = [m for m in ('numba', 'pandas', 'pyarrow', 'matplotlib', 'typer', "
+            "'popsim.kernels') if m in sys.modules]; print(heavy); assert not heavy")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=unpacked, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+
+
+def test_the_api_loads_the_kernels_when_first_used(unpacked):
+    code = ("import sys, popsim; assert 'numba' not in sys.modules; "
+            "from popsim import simulate, SimulationResult; "
+            "assert callable(simulate) and 'popsim.kernels.integrate' in sys.modules")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=unpacked, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr

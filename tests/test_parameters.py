@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from kernels import layout
+from popsim.kernels import layout
 from popsim.errors import InputError
 from popsim.model import CASES, patient_vector, set_aortic_opening
 from popsim.parameters import (

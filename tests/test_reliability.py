@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import run_cli
 
-from cohorts.spec import parse_spec
+from popsim.cohorts.spec import parse_spec
 from popsim.cohort import CohortRequest, build_members, sample_members
 from popsim.errors import InputError, PopsimWarning
 from popsim.outputs import OutputLock, check_unlocked, lock_path

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from helpers import ROOT
 
-from kernels import layout as L
-from popsim.benchmark import state_error
+from popsim.kernels import layout as L
+from popsim.bench.comparison import state_error
 from popsim.engine import SolverSettings, run_member_with_waveform
 from popsim.parameters import default_vector
 

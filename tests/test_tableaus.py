@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from kernels.tableaus import RK4, TSIT5
+from popsim.kernels.tableaus import RK4, TSIT5
 
 TABLEAUS = [TSIT5, RK4]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec
+from popsim.cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec
 from popsim import simulate
 from popsim.cohort import CohortRequest, build_members
 from popsim.errors import InputError

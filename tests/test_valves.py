@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from kernels import layout as L
-from kernels.colebrook import friction_factor
-from kernels.constants import member_constants_py
-from kernels.rhs import update_leaflet_geometry
-from kernels.valves import (
+from popsim.kernels import layout as L
+from popsim.kernels.colebrook import friction_factor
+from popsim.kernels.constants import member_constants_py
+from popsim.kernels.rhs import update_leaflet_geometry
+from popsim.kernels.valves import (
     PASCAL_PER_MMHG, area_ratio, bidirectional_orifice_flow, contraction_loss, expansion_loss,
     friction_length, nozzle_flow, orifice_flow,
 )

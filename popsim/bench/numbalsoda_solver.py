@@ -1,4 +1,5 @@
-"""The model's right-hand side as a C callback for numbalsoda (optional benchmark competitor).
+"""The model's right-hand side as a C callback for numbalsoda, an optional competitor in
+``popsim bench``.
 
 numbalsoda's solvers call ``rhs(t, u, du, data)`` through a C function pointer. ``data`` carries
 one member's parameters, constants and the scratch the right-hand side writes (``pack_data``),
@@ -9,8 +10,11 @@ and the leaflet stops of models 2 and 3 are events.
 import numpy as np
 from numba import carray, cfunc, types
 
-from kernels import layout as L
-from kernels.rhs import rhs
+from popsim.bench import BEATS
+from popsim.kernels import layout as L
+from popsim.kernels.constants import member_constants_py
+from popsim.kernels.integrate import beat_breakpoints, initial_state
+from popsim.kernels.rhs import rhs
 
 NUMBALSODA_SIGNATURE = types.void(types.double, types.CPointer(types.double),
                                   types.CPointer(types.double), types.CPointer(types.double))
@@ -46,3 +50,38 @@ def orifice_model_rhs(t, u, du, data):
     for j in range(L.N_STATES):
         dydt[j] = k[0, j]
     d[CALLS] += 1.0
+
+
+def numbalsoda_available() -> bool:
+    try:
+        import numbalsoda  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def numbalsoda_member(vector, code, method, rtol):
+    """Ten beats of valve model 1 with numbalsoda's lsoda or dop853, restarted at the beat ends
+    and activation kinks like solve_ivp; returns (final state, evaluations, None: numbalsoda
+    does not report its steps)."""
+    import numbalsoda
+
+    if L.HAS_LEAFLETS[code]:
+        raise ValueError("numbalsoda has no event location: valve models without leaflets only")
+    solve = numbalsoda.lsoda if method == "LSODA" else numbalsoda.dop853
+    p = np.ascontiguousarray(vector)
+    c = member_constants_py(p, code)
+    y = np.empty(L.N_STATES)
+    initial_state(p, c, y)
+    data = pack_data(p, c)
+    breakpoints = beat_breakpoints(p, c)
+    for _ in range(BEATS):
+        t0 = 0.0
+        for t_break in breakpoints:
+            solution, ok = solve(orifice_model_rhs.address, y, np.array([t0, t_break]),
+                                 data=data, rtol=rtol, atol=rtol / 100, mxstep=10**7)
+            if not ok:
+                raise RuntimeError(f"numbalsoda {method} failed at rtol {rtol}")
+            y = solution[-1].copy()
+            t0 = t_break
+    return y, int(data[CALLS]), None

@@ -8,8 +8,8 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
-from kernels import layout
-from kernels.observe import N_PER_VALVE, observe_rows
+from popsim.kernels import layout
+from popsim.kernels.observe import N_PER_VALVE, observe_rows
 from popsim.engine import (
     SolverSettings, check_beats, run_cohort, run_member_with_waveform, status_detail,
     status_name,
@@ -17,7 +17,7 @@ from popsim.engine import (
 from popsim.echo import member_echo
 from popsim.model import patient_vector, valve_model_code
 from popsim.parameters import PARAMETER_INDEX
-from popsim.summaries import COUNTER_NAMES, SUMMARY_NAMES
+from popsim.tables import COUNTER_NAMES, RHS_OUTPUT_NAMES, SUMMARY_NAMES, VALVES
 
 
 @dataclass
@@ -91,14 +91,11 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
 
 
 def waveform_columns() -> list[str]:
-    aux = ["q_ao", "q_mi", "q_po", "q_ti", "forward_dp_ao", "forward_q_ao", "forward_v2_ao",
-           "dp_ao", "dp_mi", "dp_po", "dp_ti", "ar_ao", "ar_mi", "ar_po", "ar_ti",
-           "re_ao", "re_mi", "re_po", "re_ti", "kt_ao", "kt_mi", "kt_po", "kt_ti",
-           "p_la", "p_lv", "p_ra", "p_rv"]
-    assert len(aux) == layout.N_AUX
+    """The observables' columns: the right-hand-side outputs (popsim.tables.RHS_OUTPUTS), then
+    per valve the nozzle law's loss terms and the jet velocity (kernels/observe.py)."""
     per_valve = ["k_contraction", "k_friction", "k_expansion", "friction_factor", "velocity"]
     assert len(per_valve) == N_PER_VALVE
-    return aux + [f"{name}_{v}" for v in layout.VALVE_NAMES for name in per_valve]
+    return [*RHS_OUTPUT_NAMES, *(f"{name}_{v}" for v in VALVES for name in per_valve)]
 
 
 WAVEFORM_UNITS = {
@@ -123,6 +120,6 @@ def waveform_frame(wave: np.ndarray, vector: np.ndarray, code: int) -> pd.DataFr
         if name.startswith("forward"):
             continue
         frame[name] = obs[:, j]
-    for v, name in enumerate(layout.VALVE_NAMES):
+    for v, name in enumerate(VALVES):
         frame[f"held_{name}"] = wave[:, 1 + layout.N_STATES + v].astype(np.int8)
     return pd.DataFrame(frame)

@@ -5,8 +5,8 @@ ladder of tolerances: the error of the state at the end of 10 beats against a ti
 (popsim at rtol 1e-10), the time per member, right-hand-side evaluations and steps. Methods:
 popsim's Tsit5 kernel on one thread and over 2 threads (a cohort of copies), and
 scipy.integrate.solve_ivp RK45 and LSODA driving the same right-hand side compiled with Numba
-(kernels/external.py), the leaflet stops as terminal events with restarts, restarting at the
-beat ends and activation kinks too. Compile time is kept out (every method runs once first).
+(popsim/bench/scipy_solver.py), the leaflet stops as terminal events with restarts, restarting at
+the beat ends and activation kinks too. Compile time is kept out (every method runs once first).
 
 Error: RMS over the 14 circulation states of (y - y_ref) / max(|y_ref|, 1), at t = 10 beats.
 Matched accuracy: for a competitor, the cheapest of its runs whose error is at most popsim's at
@@ -22,16 +22,14 @@ import time
 import numba
 import numpy as np
 
-from kernels import layout as L
-from kernels.constants import member_constants_py
-from kernels.events import RELEASE_HYSTERESIS, initial_holds
-from kernels.external import pressure_differences, rhs_vector
-from kernels.integrate import beat_breakpoints, initial_state
-from kernels.stepper import evaluate_rhs
+from popsim.bench.numbalsoda_solver import numbalsoda_available, numbalsoda_member
+from popsim.bench import BEATS
+from popsim.bench.scipy_solver import scipy_member
 from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
+from popsim.kernels import layout as L
 from popsim.model import patient_vector
+from popsim.valve_models import valve_model_code
 
-BEATS = 10
 MEMBERS = (("M1", 1), ("M1", 3), ("M3", 1), ("M3", 3))
 POPSIM_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6)
 SCIPY_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
@@ -40,7 +38,6 @@ QUICK_POPSIM_RTOLS = (1e-4, 1e-5)
 QUICK_SCIPY_RTOLS = (1e-4, 1e-5)
 REFERENCE_RTOL = 1e-10
 COPIES = 16  # members of the 2-thread cohort
-STOP_OFFSET = 1e-12  # rad
 
 
 def state_error(y, reference) -> float:
@@ -69,120 +66,6 @@ def time_popsim(vector, code, rtol, threads, repeats=3) -> dict:
             "steps": int(out["counters"][0, 0])}
 
 
-def scipy_member(vector, code, method, rtol):
-    """Ten beats with solve_ivp; returns (final state, evaluations, steps)."""
-    from scipy.integrate import solve_ivp
-
-    p = np.ascontiguousarray(vector)
-    c = member_constants_py(p, code)
-    y = np.empty(L.N_STATES)
-    initial_state(p, c, y)
-    held = np.zeros(L.N_VALVES, dtype=np.int64)
-    cache = np.full((L.N_VALVES, L.N_CACHE), np.nan)
-    cache[:, L.CACHE_X] = 0.0
-    k = np.zeros((1, L.N_STATES))
-    aux = np.zeros((1, L.N_AUX))
-    if code != L.M1:
-        evaluate_rhs(0.0, y, k, aux, 0, p, c, held, code, cache)
-        initial_holds(y, aux, c, held)
-    breakpoints = beat_breakpoints(p, c)
-    evaluations = steps = 0
-
-    def f(t, state):
-        return rhs_vector(t, state, p, c, held, code, cache)
-
-    def events_for():
-        events, meaning = [], []
-        if code == L.M1:
-            return events, meaning
-        for v in range(L.N_VALVES):
-            i = L.THETA_AO + 2 * v
-            if held[v] == L.FREE:
-                for stop_index, direction, kind in ((L.STOP_OPEN_AO, 1, "open"),
-                                                    (L.STOP_CLOSED_AO, -1, "closed")):
-                    # detected a hair past the stop, so that a leaflet that starts on it (just
-                    # released) does not fire at once, again and again
-                    def g(t, s, i=i, stop=c[stop_index + v] + direction * STOP_OFFSET):
-                        return s[i] - stop
-                    g.terminal, g.direction = True, direction
-                    events.append(g)
-                    meaning.append((v, kind))
-            else:
-                sign = 1.0 if held[v] == L.HELD_OPEN else -1.0
-
-                def g(t, s, v=v, sign=sign):
-                    return sign * pressure_differences(t, s, p, c)[v] + RELEASE_HYSTERESIS
-                g.terminal, g.direction = True, -1
-                events.append(g)
-                meaning.append((v, "release"))
-        return events, meaning
-
-    for _ in range(BEATS):
-        t0 = 0.0
-        for t_break in breakpoints:
-            while t0 < t_break:
-                events, meaning = events_for()
-                sol = solve_ivp(f, (t0, t_break), y, method=method, rtol=rtol,
-                                atol=rtol / 100, events=events or None)
-                evaluations += sol.nfev
-                steps += len(sol.t) - 1
-                y = sol.y[:, -1].copy()
-                t0 = float(sol.t[-1])
-                if sol.status != 1:
-                    t0 = t_break
-                    continue
-                fired = [j for j, times in enumerate(sol.t_events) if len(times)]
-                v, kind = meaning[fired[0]]
-                i = L.THETA_AO + 2 * v
-                if kind == "release":
-                    held[v] = L.FREE
-                else:
-                    y[i] = c[(L.STOP_OPEN_AO if kind == "open" else L.STOP_CLOSED_AO) + v]
-                    y[i + 1] = 0.0
-                    dp = pressure_differences(t0, y, p, c)[v]
-                    pushes = dp >= -RELEASE_HYSTERESIS if kind == "open" \
-                        else dp <= RELEASE_HYSTERESIS
-                    held[v] = (L.HELD_OPEN if kind == "open" else L.HELD_CLOSED) \
-                        if pushes else L.FREE
-    return y, evaluations, steps
-
-
-def numbalsoda_available() -> bool:
-    try:
-        import numbalsoda  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def numbalsoda_member(vector, code, method, rtol):
-    """Ten beats of valve model 1 with numbalsoda's lsoda or dop853, restarted at the beat ends
-    and activation kinks like solve_ivp; returns (final state, evaluations, None: numbalsoda
-    does not report its steps)."""
-    import numbalsoda
-    from kernels.external_cfunc import CALLS, orifice_model_rhs, pack_data
-
-    if code != L.M1:
-        raise ValueError("numbalsoda has no event location: valve model 1 only")
-    solve = numbalsoda.lsoda if method == "LSODA" else numbalsoda.dop853
-    p = np.ascontiguousarray(vector)
-    c = member_constants_py(p, code)
-    y = np.empty(L.N_STATES)
-    initial_state(p, c, y)
-    data = pack_data(p, c)
-    breakpoints = beat_breakpoints(p, c)
-    for _ in range(BEATS):
-        t0 = 0.0
-        for t_break in breakpoints:
-            solution, ok = solve(orifice_model_rhs.address, y, np.array([t0, t_break]),
-                                 data=data, rtol=rtol, atol=rtol / 100, mxstep=10**7)
-            if not ok:
-                raise RuntimeError(f"numbalsoda {method} failed at rtol {rtol}")
-            y = solution[-1].copy()
-            t0 = t_break
-    return y, int(data[CALLS]), None
-
-
 def time_scipy(vector, code, method, rtol, repeats=1):
     member = scipy_member
     if method.startswith("numbalsoda "):
@@ -203,7 +86,7 @@ def run_benchmark(quick: bool = False, log=print) -> dict:
     threads = min(2, numba.config.NUMBA_NUM_THREADS)
     rows = []
     for valve, case in members:
-        code = L.M1 if valve == "M1" else L.M3
+        code = valve_model_code(valve)
         vector = patient_vector(case)
         reference = popsim_final_state(vector, code, REFERENCE_RTOL)
         scipy_member(vector, code, "RK45", 1e-3)  # compile the external right-hand side
@@ -216,7 +99,7 @@ def run_benchmark(quick: bool = False, log=print) -> dict:
                              "error": error, **timing})
                 log(_row_text(rows[-1]))
         methods = ["scipy RK45", "scipy LSODA"]
-        if code == L.M1 and numbalsoda_available():
+        if not L.HAS_LEAFLETS[code] and numbalsoda_available():
             numbalsoda_member(vector, code, "DOP853", 1e-3)  # compile or load the callback
             methods += ["numbalsoda DOP853", "numbalsoda LSODA"]
         for method in methods:
