@@ -13,6 +13,7 @@ from popsim.kernels.summary import N_SUMMARIES
 from popsim.kernels.tableaus import METHODS
 from popsim.errors import InputError
 from popsim.tables import STATUSES
+from popsim.valve_models import VALVE_MODEL_TABLE
 
 DEFAULT_RTOL = 1e-4   # the paper's setting
 DEFAULT_ATOL = 1e-6
@@ -75,6 +76,16 @@ def paper_starts(n_members: int) -> np.ndarray:
     return np.full((n_members, layout.N_STATES), np.nan)
 
 
+def check_valve_code(valve_code: int) -> int:
+    """A kernel code of popsim.valve_models.VALVE_MODEL_TABLE (valve_model_code gives it)."""
+    if not (isinstance(valve_code, (int, np.integer)) and
+            0 <= valve_code < len(VALVE_MODEL_TABLE)):
+        raise ValueError(f"valve_code must be a row of VALVE_MODEL_TABLE, 0 to "
+                         f"{len(VALVE_MODEL_TABLE) - 1} (valve_model_code('M3') gives one); "
+                         f"got {valve_code!r}")
+    return int(valve_code)
+
+
 def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
                beats_min: int, beats_max: int, steady_tol: float,
                starts: np.ndarray | None = None) -> dict:
@@ -83,7 +94,8 @@ def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
     n = params.shape[1]
     starts = paper_starts(n) if starts is None else np.ascontiguousarray(starts, np.float64)
     out = allocate_outputs(n)
-    simulate_cohort(params, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
+    simulate_cohort(params, check_valve_code(valve_code), *_tableau_args(settings),
+                    settings.rtol, settings.atol,
                     settings.fixed_step, beats_min, beats_max, steady_tol,
                     settings.max_steps_per_beat, starts, out["ends"], out["summaries"],
                     out["previous"],
@@ -105,7 +117,7 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
     y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
     y_end = np.empty(layout.N_STATES)
     status, n_beats, change = simulate_member(
-        p, valve_code, *_tableau_args(settings), settings.rtol, settings.atol,
+        p, check_valve_code(valve_code), *_tableau_args(settings), settings.rtol, settings.atol,
         settings.fixed_step, beats if beats_min is None else beats_min, beats, steady_tol,
         settings.max_steps_per_beat, y_start, y_end, summary, previous, counters, True, wave,
         wave_count)

@@ -119,9 +119,10 @@ def test_impossible_states_fail_their_member_with_the_reason(name, value):
     from popsim.engine import run_cohort
     from popsim.parameters import PARAMETER_INDEX, default_vector
     from popsim.engine import SolverSettings, status_detail
+    from popsim.valve_models import valve_model_code
     vector = default_vector()
     vector[PARAMETER_INDEX[name]] = value
-    out = run_cohort(vector[:, None], 3, SolverSettings(), 3, 3, 0.0)
+    out = run_cohort(vector[:, None], valve_model_code("M3"), SolverSettings(), 3, 3, 0.0)
     assert status_detail(out["status"][0]).startswith("negative chamber volume")
     assert np.isnan(out["summaries"][0]).all()
 

@@ -118,3 +118,15 @@ def test_a_fourth_valve_model_is_one_table_row(tmp_path):
                          env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache")))
     assert run.returncode == 0, run.stdout + run.stderr
     assert "toy model ran" in run.stdout
+
+
+def test_a_valve_code_outside_the_table_is_refused_before_the_kernels():
+    import numpy as np
+
+    from popsim.engine import SolverSettings, run_cohort
+    from popsim.parameters import default_vector
+    for code in (len(VALVE_MODEL_TABLE), -1, 1.0):
+        with pytest.raises(ValueError, match="valve_code"):
+            run_cohort(default_vector()[:, None], code, SolverSettings(), 2, 2, 0.0)
+    assert np.isfinite(run_cohort(default_vector()[:, None], L.M1, SolverSettings(), 2, 2,
+                                  0.0)["summaries"][0, L.S_STROKE_VOLUME_ML])
