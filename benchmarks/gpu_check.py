@@ -1,7 +1,9 @@
-"""The GPU check (issue 17): compile, 10,000 and 1,000,000 severe M3 members on the GPU, and
-1,000 members on the GPU against the same members on two CPU cores, in one run of at most
-about 8 minutes; writes JSON (times with compile apart, members per second, occupancy, the
-largest differences) and prints it.
+"""The GPU check (issues 17 and 26): compile, 10,000 and 1,000,000 severe M3 members on the
+GPU, and 1,000 members on the GPU against the same members on two CPU cores, in one run of at
+most about 8 minutes; writes JSON after every step (times with compile apart, members per
+second, occupancy, the largest differences) and prints it. The GPU kernel compiles in about a
+minute (kernels/gpu.py: device functions inlined by NVVM), the CPU's kernels meanwhile in the
+comparison's own process.
 
     bash benchmarks/gpu_check.sh                 # on a machine with an NVIDIA GPU
     python benchmarks/gpu_check.py --out DIR --members 10000 --large 1000000 --compare 1000

@@ -5,8 +5,12 @@
 #
 #   bash benchmarks/gpu_check.sh             # writes $OUT/gpu_check.json (OUT default gpu-check)
 #
-# About 8 minutes of wall time: the kernel's compile (minutes), 10,000 and up to 1,000,000
-# severe M3 members, 1,000 members against two CPU cores.
+# At most 8 minutes of wall time (--budget-s 450 plus the set-up), planned as: the GPU kernel's
+# compile (about 30 s to PTX, as on a 2-core machine, then the driver's PTX-to-SASS), the CPU
+# kernels' compile for the starts (1-2 min, in parallel in the CPU comparison's process), 10,000
+# severe M3 members, the largest cohort up to 1,000,000 that the time left allows (from the
+# 10,000-member rate), 1,000 members against the same members on two CPU cores. The JSON is
+# written after every step, so a check cut short keeps what it measured.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${OUT:-gpu-check}"

@@ -4,8 +4,9 @@ Numba's on-disk cache checks only the timestamp of the file that defines a funct
 files whose functions it compiled in, so an edited helper can leave a stale kernel in the cache;
 nor does it see the module-level constants a kernel folds in. The cache directory is therefore
 keyed by a hash of every kernel source file and of the layout the kernels derive from the base
-layer's tables (kernels/layout.py): a change to either compiles afresh. NUMBA_CACHE_DIR, when
-set, is respected as is.
+layer's tables (kernels/layout.py), ``kernel_cache_key``: a change to either compiles afresh.
+NUMBA_CACHE_DIR, when set, is respected as is. numba-cuda keeps a cache of its own; the GPU
+kernel carries the same key in its name (kernels/gpu.py).
 """
 
 import hashlib
@@ -16,13 +17,20 @@ import tempfile
 import numba
 
 
-def _cache_dir() -> str:
+def kernel_cache_key(folder: pathlib.Path | None = None) -> str:
+    """16 hex digits of the SHA-256 of every kernel source file (of ``folder``; this package by
+    default) and of the layout the kernels derive from the base layer's tables: what a
+    compiled kernel depends on."""
     from popsim.kernels import layout
 
-    sources = sorted(pathlib.Path(__file__).parent.glob("*.py"))
+    sources = sorted(pathlib.Path(folder or pathlib.Path(__file__).parent).glob("*.py"))
     derived = repr((sorted(layout.DERIVED.items()), layout.HAS_LEAFLETS, layout.NOZZLE_LAW,
                     layout.GEOMETRIC_LEAFLET_GAIN)).encode()
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources) + derived).hexdigest()[:16]
+    return hashlib.sha256(b"".join(p.read_bytes() for p in sources) + derived).hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    digest = kernel_cache_key()
     base = pathlib.Path(os.environ.get("XDG_CACHE_HOME", pathlib.Path.home() / ".cache"))
     for root in (base / "popsim", pathlib.Path(tempfile.gettempdir()) / "popsim-cache"):
         path = root / f"numba-{numba.__version__}-{digest}"

@@ -31,10 +31,13 @@ def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_d
     w = workspace
     tableau = (tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order)
     controls = (rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat)
+    # False, typed as a boolean rather than as the literal False: simulate_member passes a
+    # boolean too, so both drivers call one compiled integrator (half the cold compile)
+    record = n_members < 0
     for m in prange(n_members):
         st, nb, ch = integrate_member(
             members[m], valve_model, tableau, controls, starts[m],
-            (ends[m], summaries[m], previous[m], counters[m]), False, wave[m], wave_count[m],
+            (ends[m], summaries[m], previous[m], counters[m]), record, wave[m], wave_count[m],
             (w[0][m], w[1][m], w[2][m], w[3][m], w[4][m], w[5][m], w[6][m], w[7][m], w[8][m],
              w[9][m], w[10][m], w[11][m], w[12][m], w[13][m], w[14][m], w[15][m], w[16][m],
              w[17][m], w[18][m]))

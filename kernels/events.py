@@ -13,7 +13,7 @@ stop while dP hovers around zero (the pulmonary valve during ejection) cost noth
 """
 
 
-from popsim.kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel, hot_part
 
 from popsim.kernels import layout as L
 from popsim.kernels.rhs import valve_pressure_differences
@@ -158,7 +158,7 @@ def initial_holds(y, aux, c, held):
             held[v] = L.HELD_CLOSED
 
 
-@hot_kernel
+@hot_part
 def handle_stops(tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_try, h_used,
                  t_new, lands, p, c, held, valve_model, cache, n_active, kinds, taus, quad,
                  rtol, atol, min_step, scratch_state, scratch_aux, tally):

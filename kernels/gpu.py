@@ -8,12 +8,20 @@ frees its slot for another at once, so a warp is not held by its slowest member 
 cohort, and the workspace is sized by the slots the device keeps resident, not by the cohort.
 A member's row does not depend on which slot ran it.
 
+The kernel calls the integrator's kernel functions as CUDA device functions, twins of the CPU
+ones made from the same source (kernels/targets.py), each compiled once per signature by
+Numba and inlined into its caller by NVVM (``forceinline``: LLVM's alwaysinline). Inlining
+them at Numba's IR level instead (``inline="always"``) made one function of the whole
+integrator for Numba's front end, which took 751 s to compile for compute capability 9.0 on a
+2-core machine, against about 30 s this way (docs/performance.md, "GPU lane").
+
 Imported only where numba-cuda is installed. ``compile_cohort_ptx`` compiles the kernel for a
-named compute capability without a device (kernels/targets.py says how), so a machine without
-a GPU checks that the device can compile what the CPU runs; ``simulate_cohort_cuda`` runs it.
-Under the CUDA simulator (NUMBA_ENABLE_CUDASIM=1) the same kernel runs in Python.
+named compute capability without a device, so a machine without a GPU checks that the device
+can compile what the CPU runs; ``launch_cohort_cuda`` runs it. Under the CUDA simulator
+(NUMBA_ENABLE_CUDASIM=1) the same kernel runs in Python.
 """
 
+import contextlib
 import functools
 import math
 import types as pytypes
@@ -22,7 +30,8 @@ import numpy as np
 from numba import config, cuda, types
 
 from popsim.kernels.integrate import N_WAVE_COLUMNS
-from popsim.kernels.targets import inline, inline_twins, interpreted
+from popsim.kernels import kernel_cache_key
+from popsim.kernels.targets import inline_twins, interpreted
 from popsim.kernels.workspace import allocate_member_workspace
 
 THREADS_PER_BLOCK = 64
@@ -57,14 +66,48 @@ def cohort_kernel(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_den
         m = cuda.atomic.add(next_member, 0, 1)
 
 
+def device_function(function):
+    """The twin of a kernel function for a device: a CUDA device function that NVVM inlines
+    into its caller."""
+    return cuda.jit(device=True, forceinline=True)(function)
+
+
 def kernel_function():
-    """cohort_kernel in a namespace where integrate_member is its twin: inline for a device,
-    the Python function itself under the CUDA simulator."""
-    wrap = interpreted if config.ENABLE_CUDASIM else inline
+    """cohort_kernel in a namespace where integrate_member is its twin: a device function, or
+    the Python function itself under the CUDA simulator. Its qualified name carries the
+    kernels' cache key (kernel_cache_key: every kernel source and the derived layout):
+    numba-cuda's disk cache is found by that name and otherwise keyed by the kernel's own
+    bytecode only, so a change to any function the kernel calls makes a new entry instead of
+    loading a stale one."""
+    wrap = interpreted if config.ENABLE_CUDASIM else device_function
     namespace = dict(globals())
     namespace["integrate_member"] = inline_twins(wrap)[
         "popsim.kernels.integrate"]["integrate_member"]
-    return pytypes.FunctionType(cohort_kernel.__code__, namespace, cohort_kernel.__name__)
+    function = pytypes.FunctionType(cohort_kernel.__code__, namespace, cohort_kernel.__name__)
+    function.__qualname__ = f"{cohort_kernel.__name__}_{kernel_cache_key()}"
+    return function
+
+
+class NamedComputeCapability:
+    """Stands for the current device where none is: what a device function's compile asks."""
+
+    def __init__(self, cc: tuple[int, int]):
+        self.compute_capability = cc
+
+
+@contextlib.contextmanager
+def device_functions_for(cc: tuple[int, int]):
+    """numba-cuda compiles a device function called from a kernel for the current device's
+    compute capability, even inside ``compile_ptx`` for a named one, and so asks for a driver;
+    here it is given ``cc`` instead, the kernel's own."""
+    import numba.cuda.dispatcher as cuda_dispatcher  # not there under the CUDA simulator
+
+    current = cuda_dispatcher.get_current_device
+    cuda_dispatcher.get_current_device = lambda: NamedComputeCapability(cc)
+    try:
+        yield
+    finally:
+        cuda_dispatcher.get_current_device = current
 
 
 def kernel_signature(n_stages: int) -> tuple:
@@ -85,7 +128,8 @@ def kernel_signature(n_stages: int) -> tuple:
 
 def compile_cohort_ptx(cc: tuple[int, int] = (9, 0), n_stages: int = 7) -> str:
     """PTX of the cohort kernel for compute capability ``cc`` (no device needed)."""
-    ptx, _ = cuda.compile_ptx(kernel_function(), kernel_signature(n_stages), cc=cc)
+    with device_functions_for(cc):
+        ptx, _ = cuda.compile_ptx(kernel_function(), kernel_signature(n_stages), cc=cc)
     return ptx
 
 
@@ -145,35 +189,46 @@ def occupancy(n_stages: int) -> dict:
             "multiprocessors": device.MULTIPROCESSOR_COUNT}
 
 
-def simulate_cohort_cuda(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
-                         error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max,
-                         steady_tol, max_steps_per_beat, starts, ends, summaries, previous,
-                         counters, status, beats, change):
+def launch_cohort_cuda(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
+                       error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max,
+                       steady_tol, max_steps_per_beat, starts, ends, summaries, previous,
+                       counters, status, beats, change):
     """kernels/cohort.py's simulate_cohort on the GPU, with the same arguments and host
     outputs (rows members first), less the workspace: the device allocates its own, one
-    column per slot. The rows are copied back when every member is done."""
+    column per slot. The kernel is launched on a stream of its own and runs while the caller
+    goes on: a kernel launched next, on another stream, gets each multiprocessor as this one's
+    blocks leave it, so a chunk's slowest members do not hold the device idle. Returns the
+    function that waits for the kernel and copies the rows into the host outputs."""
     n_members = params.shape[1]
     n_stages = tab_c.shape[0]
     kernel, signature = cohort_kernel_for(n_stages)
     slots, per_block = resident_slots(kernel, signature, n_members)
-    to_device = cuda.to_device
+    stream = cuda.stream()
+
+    def to_device(a):
+        return cuda.to_device(a, stream=stream)
 
     def members_last(a):
         return to_device(np.ascontiguousarray(np.moveaxis(a, 0, -1)))
 
     device_out = [members_last(a) for a in (ends, summaries, previous, counters)]
     device_rows = [to_device(a) for a in (status, beats, change)]
-    workspace = [cuda.device_array((*a.shape, slots), dtype=a.dtype)
+    workspace = [cuda.device_array((*a.shape, slots), dtype=a.dtype, stream=stream)
                  for a in allocate_member_workspace(n_stages)]
-    kernel[math.ceil(slots / per_block), per_block](
+    kernel[math.ceil(slots / per_block), per_block, stream](
         to_device(np.ascontiguousarray(params)), valve_model, to_device(tab_c),
         to_device(tab_a), to_device(tab_b), to_device(tab_b_error), to_device(tab_dense),
         error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
         max_steps_per_beat, members_last(starts), *device_out, *device_rows,
         to_device(np.zeros(1, dtype=np.int64)),
-        cuda.device_array((1, N_WAVE_COLUMNS, slots)),
+        cuda.device_array((1, N_WAVE_COLUMNS, slots), stream=stream),
         to_device(np.zeros((1, slots), dtype=np.int64)), *workspace)
-    for host, device in zip((ends, summaries, previous, counters), device_out):
-        host[...] = np.moveaxis(device.copy_to_host(), -1, 0)
-    for host, device in zip((status, beats, change), device_rows):
-        host[...] = device.copy_to_host()
+
+    def finish() -> None:
+        copies = [device.copy_to_host(stream=stream) for device in (*device_out, *device_rows)]
+        stream.synchronize()
+        for host, copy in zip((ends, summaries, previous, counters), copies[:4]):
+            host[...] = np.moveaxis(copy, -1, 0)
+        for host, copy in zip((status, beats, change), copies[4:]):
+            host[...] = copy
+    return finish

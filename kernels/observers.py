@@ -2,7 +2,7 @@
 (kernels/summary.py) and the waveform recorder, called once per step by the beat loop."""
 
 from popsim.kernels import layout as L
-from popsim.kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel, hot_part
 from popsim.kernels.rhs import valve_pressure_differences
 from popsim.kernels.stepper import interpolate_components
 from popsim.kernels.summary import beat_integrate, observe_aortic_jet, observe_tracked
@@ -11,7 +11,7 @@ from popsim.kernels.summary import beat_integrate, observe_aortic_jet, observe_t
 PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_PAT)
 
 
-@hot_kernel
+@hot_part
 def observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, c, quad, acc, trail, n_trail,
                  scratch_state, scratch_aux):
     """The step from (t, y) of size h_used, before the state moves on: its quadratures into
@@ -27,7 +27,7 @@ def observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, c, quad, acc, t
     return n_trail
 
 
-@hot_kernel
+@hot_part
 def observe_point(t, y, held, aux_stages, p, c, acc, trail, n_trail, record, wave, wave_count):
     """The accepted point (t, y), its outputs in aux_stages[0]: tracked extrema, the aortic jet
     and, when recording, the waveform row. Returns the trail length."""

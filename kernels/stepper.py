@@ -9,7 +9,7 @@ import math
 
 from numba import njit
 
-from popsim.kernels.jit import hot_kernel
+from popsim.kernels.jit import hot_kernel, hot_part
 
 from popsim.kernels import layout as L
 from popsim.kernels.rhs import rhs
@@ -19,7 +19,7 @@ MAX_GROWTH = 10.0
 MAX_SHRINK = 0.2
 
 
-@hot_kernel
+@hot_part
 def stage_input(tab_a, i, y, h, k, y_new, n):
     """y_new = y + h sum_{m<i} a[i, m] k[m] over the first n states: the input of stage i
     (of the end stage, the propagated solution)."""
@@ -47,7 +47,7 @@ def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model
         rhs(t + tab_c[i] * h, y_new, k, aux_stages, i, p, c, held, valve_model, cache)
 
 
-@hot_kernel
+@hot_part
 def embedded_error(tab_b_error, k, h, n_active, err):
     """err = h sum_i (b_i - b_hat_i) k_i over the active states: the embedded pair's estimate
     of the step's local error."""
@@ -60,7 +60,7 @@ def embedded_error(tab_b_error, k, h, n_active, err):
                 err[j] += weight * k[i, j]
 
 
-@hot_kernel
+@hot_part
 def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv, dp_ao, e_rv,
                dp_po):
     """RMS of the embedded error estimate h sum_i (b_i - b_hat_i) k_i over the active states,
@@ -73,7 +73,7 @@ def error_norm(tab_b_error, y, y_new, k, h, rtol, atol, n_active, scratch, e_lv,
                              dp_po)
 
 
-@hot_kernel
+@hot_part
 def scaled_error_norm(err, y, y_new, rtol, atol, n_active, e_lv, dp_ao, e_rv, dp_po):
     """The norm of an error estimate err of the step y -> y_new (error_norm), shared by every
     integrator: RMS over the active states and the two semilunar gradients."""

@@ -1,21 +1,18 @@
 """popsim's kernels for another target: a twin of every kernel function, made from the same
-Python source, compiled inline into its caller.
+Python source and wrapped for that target.
 
-A CUDA kernel that calls a CPU-compiled (njit) function makes numba-cuda compile that function
-as a device function for the current device's compute capability, which needs a device and a
-driver. Twins declared ``inline="always"`` are inlined at Numba's IR level into the kernel
-being compiled, so one compile (``numba.cuda.compile_ptx`` for a named compute capability, or
-``numba.cuda.jit`` on a device) sees the whole integrator and no device is asked. Each twin
-runs in a copy of its module's globals in which every kernel function is replaced by its
-twin; the CPU functions are left as they are. The CUDA simulator runs the kernel in Python,
-so its twins are the Python functions themselves (``interpreted``).
+A CUDA kernel cannot call a CPU-compiled (njit) function, so the GPU kernel (kernels/gpu.py)
+calls twins: each twin runs in a copy of its module's globals in which every kernel function
+is replaced by its twin; the CPU functions are left as they are. For a device the wrap makes
+each twin a CUDA device function that NVVM inlines into its caller (kernels/gpu.py,
+``device_function``); the CUDA simulator runs the kernel in Python, so its twins are the
+Python functions themselves (``interpreted``).
 """
 
 import importlib
 import pkgutil
 import types
 
-from numba import njit
 from numba.core.registry import CPUDispatcher
 
 import popsim.kernels as kernels_package
@@ -30,18 +27,13 @@ def kernel_modules() -> list:
             if info.name not in NOT_TWINNED]
 
 
-def inline(function):
-    """A function compiled into whichever Numba function calls it, for any target."""
-    return njit(inline="always")(function)
-
-
 def interpreted(function):
     """The function itself, run by Python: the twin for the CUDA simulator, whose arrays
     (FakeCUDAArray) no compiled function accepts."""
     return function
 
 
-def inline_twins(wrap=inline) -> dict[str, dict]:
+def inline_twins(wrap) -> dict[str, dict]:
     """The kernels' module namespaces with every kernel function replaced by its twin,
     ``wrap`` of its Python source (inline, or interpreted for the CUDA simulator):
     {module name: globals}. ``namespaces[m][name]`` is the twin of module m's function."""

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import threading
+import time
 from dataclasses import dataclass
+from typing import Callable
 
+import numba
 import numpy as np
 
 from popsim.kernels import layout
@@ -93,11 +97,10 @@ def check_valve_code(valve_code: int) -> int:
     return int(valve_code)
 
 
-def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
-               beats_min: int, beats_max: int, steady_tol: float,
-               starts: np.ndarray | None = None) -> dict:
-    """Integrate every member (column) of params on settings.device; returns the kernel's
-    output arrays (the same on either device, rows members first)."""
+def _cohort_arguments(params: np.ndarray, valve_code: int, settings: SolverSettings,
+                      beats_min: int, beats_max: int, steady_tol: float,
+                      starts: np.ndarray | None) -> tuple[tuple, dict]:
+    """The cohort kernel's arguments, less the CPU's workspace, and its output arrays."""
     params = np.ascontiguousarray(params, dtype=np.float64)
     n = params.shape[1]
     starts = paper_starts(n) if starts is None else np.ascontiguousarray(starts, np.float64)
@@ -106,12 +109,103 @@ def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
                  settings.atol, settings.fixed_step, beats_min, beats_max, steady_tol,
                  settings.max_steps_per_beat, starts, out["ends"], out["summaries"],
                  out["previous"], out["counters"], out["status"], out["beats"], out["change"])
+    return arguments, out
+
+
+def launch_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
+                  beats_min: int, beats_max: int, steady_tol: float,
+                  starts: np.ndarray | None = None) -> Callable[[], dict]:
+    """Start integrating every member (column) of params on settings.device; returns the
+    function that waits for them and gives run_cohort's output arrays. On a GPU the kernel
+    runs while the caller goes on, so the next chunk can be launched before this one is
+    collected and its members take the slots this one frees (kernels/gpu.py); on the CPU the
+    members are integrated here."""
+    arguments, out = _cohort_arguments(params, valve_code, settings, beats_min, beats_max,
+                                       steady_tol, starts)
     if settings.device == "cuda":
-        from popsim.kernels.gpu import simulate_cohort_cuda
-        simulate_cohort_cuda(*arguments)
+        from popsim.kernels.gpu import launch_cohort_cuda
+        finish = launch_cohort_cuda(*arguments)
+
+        def collect() -> dict:
+            finish()
+            return out
+        return collect
+    simulate_cohort(*arguments, cohort_workspace(arguments[0].shape[1],
+                                                 settings.tableau.c.shape[0]))
+    return lambda: out
+
+
+def run_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
+               beats_min: int, beats_max: int, steady_tol: float,
+               starts: np.ndarray | None = None) -> dict:
+    """Integrate every member (column) of params on settings.device; returns the kernel's
+    output arrays (the same on either device, rows members first)."""
+    return launch_cohort(params, valve_code, settings, beats_min, beats_max, steady_tol,
+                         starts)()
+
+
+COMPILE_NOTICE_AFTER_S = 2.0  # loading the kernels from the disk cache takes less
+COMPILE_NOTICES = {
+    "cpu": "compiling the kernels, once (about 1-2 min; later runs load them from disk)",
+    "cuda": "compiling the kernels for the CPU and the GPU, once (about 2 min on the CPU and "
+            "under a minute for the GPU; later runs load them from disk)",
+}
+
+
+def _signature(arguments: tuple) -> tuple:
+    """The argument types Numba compiles a kernel for, from the arguments it will be given."""
+    return tuple(numba.typeof(a) for a in arguments)
+
+
+def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None = None) -> float:
+    """Compile, or load from Numba's disk cache, every kernel a cohort on settings.device
+    runs (the one-member integrator with waveform that finds the nominal start, and the cohort
+    kernel), before any member runs. Where that takes longer than COMPILE_NOTICE_AFTER_S,
+    ``say`` is told once that the kernels are being compiled, and then how long it took.
+    Returns the seconds it took (0 where this process has them already)."""
+    vector = np.zeros((layout.N_PARAMS, 1))
+    arguments, _ = _cohort_arguments(vector, 0, settings, 1, 1, 0.0, None)
+    n_stages = settings.tableau.c.shape[0]
+    member_arguments = (
+        vector[:, 0], 0, *_tableau_args(settings), settings.rtol, settings.atol,
+        settings.fixed_step, 1, 1, 0.0, settings.max_steps_per_beat, paper_starts(1)[0],
+        np.empty(layout.N_STATES), np.empty(N_SUMMARIES), np.empty(N_SUMMARIES),
+        np.zeros(layout.N_COUNTERS, dtype=np.int64), True, np.empty((1, N_WAVE_COLUMNS)),
+        np.zeros(1, dtype=np.int64))
+    pending = [(simulate_member, _signature(member_arguments))]
+    if settings.device == "cuda":
+        from popsim.kernels.gpu import cohort_kernel_for
+        gpu_pending = cohort_kernel_for.cache_info().currsize == 0
     else:
-        simulate_cohort(*arguments, cohort_workspace(n, settings.tableau.c.shape[0]))
-    return out
+        gpu_pending = False
+        cpu_arguments = (*arguments, cohort_workspace(1, n_stages))
+        pending.append((simulate_cohort, _signature(cpu_arguments)))
+    pending = [(kernel, signature) for kernel, signature in pending
+               if signature not in kernel.overloads]
+    if not pending and not gpu_pending:
+        return 0.0
+    start = time.monotonic()
+    said = threading.Event()
+
+    def tell() -> None:
+        if say is not None:
+            said.set()
+            say(COMPILE_NOTICES[settings.device])
+
+    notice = threading.Timer(COMPILE_NOTICE_AFTER_S, tell)
+    notice.daemon = True
+    notice.start()
+    try:
+        for kernel, signature in pending:
+            kernel.compile(signature)
+        if gpu_pending:
+            cohort_kernel_for(n_stages)
+    finally:
+        notice.cancel()
+    elapsed = time.monotonic() - start
+    if said.is_set():
+        say(f"kernels compiled in {elapsed:.0f} s")
+    return elapsed
 
 
 def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: SolverSettings,

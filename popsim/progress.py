@@ -103,6 +103,11 @@ class Progress:
         yield advance
         self._plain(description, done, total, unit, True, start)
 
+    def note(self, text: str) -> None:
+        """One line of news between stages (nothing when quiet); safe from another thread."""
+        if not self.quiet:
+            self.write(f"{text}\n")
+
     def close(self) -> None:
         """End a bar a failure left open (the terminal gets its line back)."""
         self._close_bar()

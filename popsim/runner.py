@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from popsim.virtual_cohort import CohortRequest, Members, run_chunk, sample_members, start_members
+from popsim.virtual_cohort import (
+    CohortRequest, Members, run_chunks, sample_members, start_members,
+)
 from popsim.outputs import OutputLock, check_parquet_target, check_unlocked
 from popsim.progress import Progress
 from popsim.results import ChunkStore, chunk_table, output_metadata
@@ -48,10 +50,9 @@ def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
         start_members(request, members, progress)
         progress.begin(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in done))
         on_batch = None if progress.quiet else progress.update
-        for index, (lo, hi) in enumerate(bounds):
-            if index in done:
-                continue
-            result = run_chunk(request, members, lo, hi, on_batch)
+        pending = {index: b for index, b in enumerate(bounds) if index not in done}
+        for index, result in run_chunks(request, members, pending, on_batch):
+            lo, hi = pending[index]
             store.save(index, chunk_table(request, members, lo, hi, result))
             if on_batch is None:
                 progress.update(hi - lo)

@@ -8,7 +8,7 @@ import math
 import os
 import warnings
 from dataclasses import asdict, dataclass, field
-from typing import Callable
+from typing import Callable, Iterator
 
 import numba
 import numpy as np
@@ -20,7 +20,10 @@ from popsim.cohorts.timing import ActivationTiming, draw_spread
 from popsim.kernels import layout
 from popsim import __version__
 from popsim.body import BODY_SIZE_NAMES
-from popsim.engine import BEATS_LIMIT, SolverSettings, run_cohort, run_member_with_waveform
+from popsim.engine import (
+    BEATS_LIMIT, SolverSettings, compile_kernels, launch_cohort, run_cohort,
+    run_member_with_waveform,
+)
 from popsim.errors import InputError, PopsimWarning
 from popsim.model import (
     CASES, OPENING_PARAMETERS, angle_of_area_ratio, base_area_cm2, check_case,
@@ -488,6 +491,7 @@ def start_members(request: CohortRequest, members: Members,
                   progress: Progress | None = None) -> Members:
     """Every group's start states (group_starts), in place; returns ``members``."""
     progress = progress or Progress(request.size, quiet=True)
+    compile_kernels(request.settings, progress.note)
     with progress.stage(start_description(request), len(request.groups), "groups") as advance:
         for g, name in enumerate(request.groups):
             columns = slice(g * request.n, (g + 1) * request.n)
@@ -539,6 +543,35 @@ def run_chunk(request: CohortRequest, members: Members, lo: int, hi: int,
         on_batch(last - first)
     return {key: np.concatenate([part[key] for part in parts]) for key in parts[0]}
 
+
+
+def run_chunks(request: CohortRequest, members: Members, bounds: dict[int, tuple[int, int]],
+               on_batch: Callable[[int], None] | None = None) -> Iterator[tuple[int, dict]]:
+    """(index, rows) of each chunk of ``bounds`` {index: (lo, hi)}, in order, as each is
+    done (run_chunk). On a GPU the next chunk is launched before this one is collected, so
+    its members start in the slots this one's last members free (launch_cohort)."""
+    if request.settings.device != "cuda":
+        for index, (lo, hi) in bounds.items():
+            yield index, run_chunk(request, members, lo, hi, on_batch)
+        return
+    in_flight = None
+    for index, (lo, hi) in bounds.items():
+        launched = index, hi - lo, launch_cohort(
+            members.params[:, lo:hi], request.valve_code, request.settings, request.min_beats,
+            request.max_beats, request.steady_tol, members.starts[lo:hi])
+        if in_flight is not None:
+            yield _collected(in_flight, on_batch)
+        in_flight = launched
+    if in_flight is not None:
+        yield _collected(in_flight, on_batch)
+
+
+def _collected(launched, on_batch) -> tuple[int, dict]:
+    index, size, collect = launched
+    rows = collect()
+    if on_batch is not None:
+        on_batch(size)
+    return index, rows
 
 def progress_batch() -> int:
     """Members per kernel call when progress is shown: prange gives each thread an equal share

@@ -373,3 +373,66 @@ def test_quadratic_fitted_start_saves_beats_on_a_large_group():
         beats[start] = rows["beats"].mean()
     assert pilot_count(n) >= QUADRATIC_MIN_PILOTS
     assert beats["fitted"] < beats["limit-cycle"] - 2.0
+
+
+# ---------------------------------------------------------------- chunks and compiling
+
+
+def test_on_a_gpu_the_next_chunk_is_launched_before_the_last_one_is_collected(monkeypatch):
+    """Slots refilled across chunks: chunk i + 1's kernel is queued while chunk i runs, and
+    the rows still come back chunk by chunk, in order, each reported once."""
+    import types
+
+    import popsim.virtual_cohort as virtual_cohort
+
+    events = []
+
+    def fake_launch(params, valve_code, settings, beats_min, beats_max, steady_tol, starts):
+        first = int(params[0, 0])
+        events.append(f"launch {first}")
+
+        def collect():
+            events.append(f"collect {first}")
+            return {"first": first}
+        return collect
+
+    monkeypatch.setattr(virtual_cohort, "launch_cohort", fake_launch)
+    request = types.SimpleNamespace(settings=types.SimpleNamespace(device="cuda"), valve_code=0,
+                                    min_beats=2, max_beats=4, steady_tol=1e-3)
+    members = types.SimpleNamespace(params=np.arange(6.0)[None, :], starts=np.zeros((6, 1)))
+    bounds = {0: (0, 2), 1: (2, 4), 3: (4, 6)}  # chunk 2 saved by an earlier run
+    reported = []
+    results = list(virtual_cohort.run_chunks(request, members, bounds, reported.append))
+    assert [index for index, _ in results] == [0, 1, 3]
+    assert [rows["first"] for _, rows in results] == [0, 2, 4]
+    assert events == ["launch 0", "launch 2", "collect 0", "launch 4", "collect 2",
+                      "collect 4"]
+    assert reported == [2, 2, 2]
+
+
+def test_compiling_the_kernels_is_said_once_with_its_time(monkeypatch):
+    """A compile that outlasts COMPILE_NOTICE_AFTER_S is announced, then timed; kernels this
+    process has already are not compiled again and nothing is said."""
+    import popsim.engine as engine
+    from popsim.engine import SolverSettings, compile_kernels
+
+    compile_kernels(SolverSettings())  # compiled or loaded from the disk cache, once
+    said = []
+    assert compile_kernels(SolverSettings(), said.append) == 0.0
+    assert said == []
+
+    class SlowKernel:
+        overloads = {}
+
+        def compile(self, signature):
+            time.sleep(0.3)
+            self.overloads[signature] = True
+
+    monkeypatch.setattr(engine, "simulate_member", SlowKernel())
+    monkeypatch.setattr(engine, "COMPILE_NOTICE_AFTER_S", 0.05)
+    seconds = compile_kernels(SolverSettings(), said.append)
+    assert seconds >= 0.3
+    assert said == [engine.COMPILE_NOTICES["cpu"], f"kernels compiled in {seconds:.0f} s"]
+    said.clear()
+    assert compile_kernels(SolverSettings(), said.append) == 0.0
+    assert said == []

@@ -13,8 +13,30 @@ def test_the_cohort_kernel_compiles_to_ptx_for_compute_capability_9():
     ptx = compile_cohort_ptx((9, 0), n_stages=TSIT5.c.shape[0])
     assert ".target sm_90" in ptx
     assert ".entry" in ptx and "cohort_kernel" in ptx
-    # the integrator is inlined into the kernel, not a device function compiled apart
-    assert "integrate_member" not in ptx.split(".entry", 1)[1]
+    # NVVM inlines every device function into the kernel: none of popsim's is left apart
+    functions = [line for line in ptx.splitlines()
+                 if line.startswith((".func", ".visible .func", ".weak .func"))]
+    assert not [line for line in functions if "popsim" in line], functions
+
+
+def test_the_kernels_disk_cache_entry_is_named_by_every_kernel_source(tmp_path):
+    """numba-cuda finds a cached kernel by its qualified name: the name carries the key of
+    every source file of the kernels package, so a change to any of them misses the cache."""
+    import shutil
+
+    import popsim.kernels as kernels_package
+    from popsim.kernels import kernel_cache_key
+    from popsim.kernels.gpu import kernel_function
+
+    key = kernel_cache_key()
+    assert kernel_function().__qualname__ == f"cohort_kernel_{key}"
+    copy = tmp_path / "kernels"
+    shutil.copytree(kernels_package.__path__[0], copy,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    assert kernel_cache_key(copy) == key
+    rhs = copy / "rhs.py"
+    rhs.write_text(rhs.read_text() + "\n# changed\n")
+    assert kernel_cache_key(copy) != key
 
 
 # The cohort, members on the GPU under the CUDA simulator (the kernel's Python source run by
@@ -25,7 +47,8 @@ import sys
 import popsim
 request = dict(n=2, grade="severe", valve="M1", seed=5, max_beats=4)
 popsim.cohort(**request, out=sys.argv[1])
-popsim.cohort(**request, device="cuda", out=sys.argv[2])
+# chunks of one member: the second chunk's kernel is launched before the first is collected
+popsim.cohort(**request, device="cuda", chunk_size=1, out=sys.argv[2])
 """
 
 

@@ -1,0 +1,133 @@
+"""Stiff-phase steps against Tsit5 at matched error, valve model 1, in one process, one thread:
+RKC (research/rkc.py, stabilized explicit, order 2) and ROS34PW2 (research/rosenbrock.py,
+linearly implicit with the valves' Jacobian, order 3) on popsim's right-hand side.
+
+    python research/bench_stiff_steps.py [--members 200] [--json FILE.json]
+
+Members: the paper's cases 1, 3 and 5 and ``--members`` members of the default severe cohort
+(seed 1, their parameters under M1), each 10 beats from the paper's start over a ladder of
+tolerances (atol = rtol / 100). Error: popsim.bench.comparison.state_error of the final state
+against Tsit5 at rtol 1e-10 (for the cohort, the median over its members). Time: the median of
+3 runs for a case, one run of all members for the cohort; compile apart. "Time at matched
+error" interpolates each method's log time against its log error. RKC runs twice: with its
+spectral radius estimated at every step, and every 25 steps as rkc.f does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import numba
+import numpy as np
+
+from bench_rosenbrock import case_vector, matched_time, rosenbrock_run, tsit5_run  # beside
+from rkc import rkc_beats  # research/rkc.py, beside this
+from popsim.bench.comparison import state_error
+from popsim.kernels import layout as L
+from popsim.virtual_cohort import CohortRequest, sample_members
+
+BEATS = 10
+RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
+MATCHED_ERRORS = (1e-4, 1e-5)
+REFERENCE_RTOL = 1e-10
+
+
+def rkc_runner(spectral_every: int):
+    def run(vector, rtol):
+        end = np.empty(L.N_STATES)
+        counters = np.zeros(4, dtype=np.int64)
+        stages = np.zeros(1, dtype=np.int64)
+        status = rkc_beats(vector, BEATS, rtol, rtol / 100, spectral_every,
+                           np.full(L.N_STATES, np.nan), end, counters, stages)
+        if status != L.STATUS_OK:
+            raise RuntimeError(f"rkc failed at rtol {rtol}: status {status}")
+        return end, counters[0], counters[2]
+    return run
+
+
+METHODS = {"tsit5": tsit5_run, "rkc": rkc_runner(1), "rkc-every-25": rkc_runner(25),
+           "ros34pw2": rosenbrock_run}
+
+
+def ladder(vectors: list[np.ndarray], references: list[np.ndarray], repeats: int) -> dict:
+    """Per method and tolerance: error (median over vectors), ms for all vectors (median of
+    repeats), steps and evaluations per beat (mean over vectors)."""
+    rows = {name: [] for name in METHODS}
+    for rtol in RTOLS:
+        for name, run in METHODS.items():
+            run(vectors[0], rtol)  # compiled or loaded: not timed
+            times = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                results = [run(v, rtol) for v in vectors]
+                times.append(time.perf_counter() - start)
+            errors = [state_error(end, ref) for (end, _, _), ref in zip(results, references)]
+            rows[name].append({
+                "rtol": rtol, "error": float(np.median(errors)),
+                "ms": statistics.median(times) * 1e3,
+                "steps_per_beat": float(np.mean([r[1] for r in results])) / BEATS,
+                "evaluations_per_beat": float(np.mean([r[2] for r in results])) / BEATS})
+    return rows
+
+
+def report_rows(title: str, rows: dict) -> dict:
+    print(f"\n{title}: | method | rtol | error | ms | steps/beat | rhs evals/beat |")
+    for name, entries in rows.items():
+        for r in entries:
+            print(f"  | {name} | {r['rtol']:.0e} | {r['error']:.1e} | {r['ms']:.1f} | "
+                  f"{r['steps_per_beat']:.0f} | {r['evaluations_per_beat']:.0f} |")
+    matched = {}
+    for error in MATCHED_ERRORS:
+        t_ts = matched_time(rows["tsit5"], error)
+        matched[f"{error:.0e}"] = {}
+        for name in METHODS:
+            if name == "tsit5":
+                continue
+            t_m = matched_time(rows[name], error)
+            ratio = None if None in (t_m, t_ts) else t_m / t_ts
+            matched[f"{error:.0e}"][name] = ratio
+            text = "outside the ladders" if ratio is None else f"{ratio:.2f}"
+            print(f"  at error {error:.0e}: {name} / tsit5 time = {text}")
+    return matched
+
+
+def cohort_vectors(n: int) -> list[np.ndarray]:
+    members = sample_members(CohortRequest(n=n, grade="severe", seed=1, valve="M1"))
+    return [np.ascontiguousarray(members.params[:, m]) for m in range(n)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--members", type=int, default=200)
+    parser.add_argument("--json", dest="json_path")
+    args = parser.parse_args()
+    numba.set_num_threads(1)
+    report = {"machine": platform.processor() or platform.machine(),
+              "numba": numba.__version__, "beats": BEATS, "cases": {}}
+    print("Stiff-phase steps against Tsit5, valve model 1, 10 beats, one thread")
+    print(f"command: python research/bench_stiff_steps.py --members {args.members}")
+    for case in (1, 3, 5):
+        vector = case_vector(case)
+        reference = tsit5_run(vector, REFERENCE_RTOL)[0]
+        rows = ladder([vector], [reference], repeats=3)
+        report["cases"][case] = {"rows": rows,
+                                 "time_ratio_at_matched_error": report_rows(f"case {case}",
+                                                                            rows)}
+    if args.members:
+        vectors = cohort_vectors(args.members)
+        references = [tsit5_run(v, REFERENCE_RTOL)[0] for v in vectors]
+        rows = ladder(vectors, references, repeats=1)
+        report["cohort"] = {"members": args.members, "rows": rows,
+                            "time_ratio_at_matched_error": report_rows(
+                                f"{args.members} severe cohort members (M1)", rows)}
+    if args.json_path:
+        with open(args.json_path, "w") as fh:
+            json.dump(report, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
