@@ -32,7 +32,7 @@ def simulate_cohort(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_d
     tableau = (tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order)
     controls = (rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat)
     # False, typed as a boolean rather than as the literal False: simulate_member passes a
-    # boolean too, so both drivers call one compiled integrator (half the cold compile)
+    # boolean too, so both drivers call one compiled integrator (compiled once, not twice)
     record = n_members < 0
     for m in prange(n_members):
         st, nb, ch = integrate_member(
