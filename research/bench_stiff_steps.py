@@ -1,6 +1,8 @@
 """Stiff-phase steps against Tsit5 at matched error, valve model 1, in one process, one thread:
-RKC (research/rkc.py, stabilized explicit, order 2) and ROS34PW2 (research/rosenbrock.py,
-linearly implicit with the valves' Jacobian, order 3) on popsim's right-hand side.
+RKC (research/rkc.py, stabilized explicit, order 2), ROS34PW2 (research/rosenbrock.py,
+linearly implicit with the valves' Jacobian, a W-method of order 3) and Rodas5P
+(research/rodas.py, order 5 with the exact Jacobian, here with the valves') on popsim's
+right-hand side.
 
     python research/bench_stiff_steps.py [--members 200] [--json FILE.json]
 
@@ -26,6 +28,7 @@ import numpy as np
 
 from bench_rosenbrock import case_vector, matched_time, rosenbrock_run, tsit5_run  # beside
 from rkc import rkc_beats  # research/rkc.py, beside this
+from rodas import rodas_beats, tableau_args as rodas_args  # research/rodas.py
 from popsim.bench.comparison import state_error
 from popsim.kernels import layout as L
 from popsim.virtual_cohort import CohortRequest, sample_members
@@ -49,8 +52,18 @@ def rkc_runner(spectral_every: int):
     return run
 
 
+def rodas_run(vector, rtol):
+    end = np.empty(L.N_STATES)
+    counters = np.zeros(3, dtype=np.int64)
+    status = rodas_beats(vector, BEATS, *rodas_args(), rtol, rtol / 100,
+                         np.full(L.N_STATES, np.nan), end, counters)
+    if status != L.STATUS_OK:
+        raise RuntimeError(f"rodas5p failed at rtol {rtol}: status {status}")
+    return end, counters[0], counters[2]
+
+
 METHODS = {"tsit5": tsit5_run, "rkc": rkc_runner(1), "rkc-every-25": rkc_runner(25),
-           "ros34pw2": rosenbrock_run}
+           "ros34pw2": rosenbrock_run, "rodas5p": rodas_run}
 
 
 def ladder(vectors: list[np.ndarray], references: list[np.ndarray], repeats: int) -> dict:
