@@ -141,9 +141,11 @@ def _write_table(frame, out: Path) -> None:
         write_table_atomically(table, out)
 
 
-def _check_table_target(out: Path) -> None:
-    """A summary table's path: .parquet or .csv, writable, not someone else's file."""
-    from popsim.outputs import check_output_path, check_parquet_target
+def _check_table_target(out: Path, inputs: tuple[Path, ...] = ()) -> None:
+    """A summary table's path: .parquet or .csv, writable, not someone else's file, not one of
+    the command's ``inputs``."""
+    from popsim.outputs import check_not_an_input, check_output_path, check_parquet_target
+    check_not_an_input(out, inputs)
     check_output_path(out, "out", TABLE_SUFFIXES)
     if out.suffix.lower() == ".parquet":
         check_parquet_target(out)
@@ -259,7 +261,10 @@ def simulate(
     units = column_units()
 
     if waveform is not None:
-        from popsim.outputs import check_parquet_target
+        from popsim.member import member_file
+        from popsim.outputs import check_not_an_input, check_parquet_target
+        if member is not None:
+            check_not_an_input(waveform, (member_file(member),), "waveform")
         check_parquet_target(waveform, "waveform")
     if member is not None:
         from popsim.member import simulate_member_row
@@ -454,15 +459,17 @@ def _parse_areas(text: str) -> tuple[float, ...]:
     try:
         if ":" in text:
             low, high, count = text.split(":")
-            if not 1 <= int(count) <= AREAS_LIMIT:
-                raise InputError("areas", f"LOW:HIGH:COUNT with COUNT in [1, {AREAS_LIMIT}]",
-                                 text)
-            return tuple(float(a) for a in np.round(np.linspace(float(low), float(high),
-                                                                int(count)), 6))
-        areas = tuple(float(a) for a in text.split(","))
+            low, high, count = float(low), float(high), int(count)
+        else:
+            areas = tuple(float(a) for a in text.split(","))
     except ValueError:
         raise InputError("areas", "LOW:HIGH:COUNT or a comma list of areas in cm2", text) \
             from None
+    if ":" in text:
+        if not 1 <= count <= AREAS_LIMIT:
+            raise InputError("areas", f"LOW:HIGH:COUNT with COUNT an integer in [1, "
+                             f"{AREAS_LIMIT}]", text)
+        return tuple(float(a) for a in np.round(np.linspace(low, high, count), 6))
     if len(areas) > AREAS_LIMIT:
         raise InputError("areas", f"at most {AREAS_LIMIT} areas", f"{len(areas)} areas")
     return areas
@@ -528,7 +535,7 @@ def analyze(
     from popsim.analysis import describe, format_table, read_results
 
     out = out or results.with_name(results.stem + "-summary.parquet")
-    _check_table_target(out)
+    _check_table_target(out, (results,))
     frame = read_results(results, ["status"])
     summary = describe(frame, by)
     print(format_table(summary))
@@ -715,12 +722,13 @@ def calibrate_population(
     from popsim.calibration.population import describe_fit, fit_population, weighted_table
     from popsim.calibration.targets import load_targets
     from popsim.io import write_table_atomically
-    from popsim.outputs import check_output_path, check_parquet_target
+    from popsim.outputs import check_not_an_input, check_output_path, check_parquet_target
     from popsim.reader import read_table
     from popsim import plots
 
     out = out or results.with_name(results.stem + "-calibrated.parquet")
     figure = figure or out.with_suffix(".png")
+    check_not_an_input(out, (results,))
     check_parquet_target(out)
     check_output_path(figure, "figure", tuple(plots.FORMATS))
     chosen = [load_targets(t) for t in targets or [None]]
@@ -866,7 +874,7 @@ def whatif(
     from popsim.calibration.whatif import Scenario, format_predictions, predict
 
     out = out or posterior.with_name(posterior.stem + "-whatif.csv")
-    _check_table_target(out)
+    _check_table_target(out, (posterior,))
     scenarios = [Scenario()]
     if area is not None:
         scenarios += [Scenario(area_cm2=a) for a in _parse_areas(area)]

@@ -29,10 +29,23 @@ def kernel_cache_key(folder: pathlib.Path | None = None) -> str:
     return hashlib.sha256(b"".join(p.read_bytes() for p in sources) + derived).hexdigest()[:16]
 
 
+def user_cache_home() -> pathlib.Path | None:
+    """XDG_CACHE_HOME, else ~/.cache; None where neither is known (no HOME and a user without
+    a home directory: the cache then goes to the temporary folder)."""
+    if os.environ.get("XDG_CACHE_HOME"):
+        return pathlib.Path(os.environ["XDG_CACHE_HOME"])
+    try:
+        return pathlib.Path.home() / ".cache"
+    except RuntimeError:  # "Could not determine home directory"
+        return None
+
+
 def _cache_dir() -> str:
     digest = kernel_cache_key()
-    base = pathlib.Path(os.environ.get("XDG_CACHE_HOME", pathlib.Path.home() / ".cache"))
-    for root in (base / "popsim", pathlib.Path(tempfile.gettempdir()) / "popsim-cache"):
+    roots = [pathlib.Path(tempfile.gettempdir()) / "popsim-cache"]
+    if base := user_cache_home():
+        roots.insert(0, base / "popsim")
+    for root in roots:
         path = root / f"numba-{numba.__version__}-{digest}"
         try:
             path.mkdir(parents=True, exist_ok=True)

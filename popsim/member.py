@@ -21,12 +21,19 @@ from popsim.simulation import SimulationResult, waveform_frame
 from popsim.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
 
 
+def member_file(reference: str) -> Path:
+    """FILE of a member reference FILE.parquet:ROW."""
+    path, sep, _ = reference.rpartition(":")
+    if not sep or not path:
+        raise InputError("member", "FILE.parquet:ROW", reference)
+    return Path(path)
+
+
 def read_member(reference: str) -> tuple[dict, dict]:
     """(row, request fingerprint) of FILE.parquet:ROW, FILE a cohort file or the dataset
     directory of a Dask run (ROW counts over its parts in name order, as readers see them)."""
-    path, sep, row = reference.rpartition(":")
-    if not sep or not path:
-        raise InputError("member", "FILE.parquet:ROW", reference)
+    path = str(member_file(reference))
+    row = reference.rpartition(":")[2]
     try:
         index = int(row)
     except ValueError:

@@ -83,6 +83,9 @@ def patient_vector(case: int = 1, area_cm2: float | None = None,
         if name not in PARAMETERS:
             raise InputError("set", "NAME=VALUE with NAME a parameter of "
                              "popsim.parameters.PARAMETER_TABLE", name)
+        if name in OPENING_PARAMETERS:
+            raise InputError("set", "a parameter other than " + " and ".join(
+                OPENING_PARAMETERS) + ": the aortic opening comes from --case or --area", name)
         vector[PARAMETER_INDEX[name]] = float(value)
     if area_cm2 is not None:
         set_aortic_opening(vector, float(area_cm2))

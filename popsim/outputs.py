@@ -58,6 +58,20 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
     return path
 
 
+def check_not_an_input(path: Path, inputs, field: str = "out") -> Path:
+    """Refuse an output that is one of the command's inputs: writing it would replace what
+    the command is reading (a cohort by its own summary, say)."""
+    target = Path(os.path.abspath(path))
+    for source in inputs:
+        source = Path(os.path.abspath(source))
+        same = (os.path.samefile(source, target) if source.exists() and target.exists()
+                else source == target)
+        if same:
+            raise InputError(field, "a file other than the command's input (writing it would "
+                             "replace what it reads)", str(path))
+    return Path(path)
+
+
 def check_parquet_target(path: Path, field: str = "out") -> Path:
     """A Parquet output: check_output_path, and an existing file must itself be Parquet (popsim
     replaces its own results, never another kind of file)."""

@@ -81,7 +81,10 @@ def sobol_indices(problem: dict, evaluate: Callable[[np.ndarray], dict[str, np.n
             raise RunFailed(f"{output}: {np.sum(~np.isfinite(values))} of {values.size} "
                             "Saltelli points gave no value (failed members), so no Sobol "
                             "index can be estimated; narrow the ranges of --spec")
-        result = sobol_analyze.analyze(problem, values, calc_second_order=False, seed=seed)
+        # SALib seeds its bootstrap only where the seed is truthy (a seed of 0 would leave
+        # the confidence intervals random): seed + 1 is nonzero and one-to-one
+        result = sobol_analyze.analyze(problem, values, calc_second_order=False,
+                                       seed=seed + 1)
         for i, name in enumerate(problem["names"]):
             low, high = problem["bounds"][i]
             rows.append({"output": output, "parameter": name, "S1": result["S1"][i],
@@ -152,7 +155,7 @@ def cohort_evaluator(request: CohortRequest, problem: dict,
         if request.spec.timing is not None:  # the sexes' relations weighed by the male share
             set_activation_timing(params, request.spec.timing, request.spec.male_fraction,
                                   np.zeros(n), slice(None), request.sets)
-        set_opening(params, group, None, slice(None))
+        set_opening(params, group, None, slice(None), field="area")
         check_members(params)
         report = progress or Progress(n, quiet=True)
         with report.stage(start_description(request), 1, "groups") as advance:

@@ -90,6 +90,11 @@ class CohortRequest:
             if not all(0 < a <= 5.0 for a in self.areas):
                 bad = next(a for a in self.areas if not 0 < a <= 5.0)
                 raise InputError("areas", "opening areas in (0, 5] cm2", bad)
+            labels = [area_label(a) for a in self.areas]
+            if len(set(labels)) < len(labels):
+                twice = next(a for a, name in zip(self.areas, labels) if labels.count(name) > 1)
+                raise InputError("areas", "distinct opening areas (each is a group of its own)",
+                                 f"{twice:g} given twice")
             if self.grade is not None or self.case is not None:
                 raise InputError("areas", "given without --grade or --case")
         elif (self.grade is None) == (self.case is None):
@@ -197,9 +202,11 @@ class Members:
 
 
 def set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
-                 columns: slice) -> None:
+                columns: slice, field: str = "areas") -> None:
     """Aortic opening of the members in ``columns``: drawn in the grade's band (A_r for M1,
-    theta_max,AO with each member's own annulus for M2/M3), or the paper's case."""
+    theta_max,AO with each member's own annulus for M2/M3), or the paper's case. An area
+    above a member's A_base is refused as the option ``field`` (the sweep's areas, or the
+    sensitivity analysis' area)."""
     n = params[:, columns].shape[1]
     if group.startswith("case "):
         _, _, ar_max, theta_max = CASES[int(group.split()[1])]
@@ -211,7 +218,7 @@ def set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
     if group.startswith("area "):
         area = float(group.split()[1])
         if np.any(area > a_base):
-            raise InputError("areas", f"at most every member's A_base (the smallest annulus, "
+            raise InputError(field, f"at most every member's A_base (the smallest annulus, "
                              f"{d_base.min():.1f} mm, opens to {a_base.min():.2f} cm2)", area)
         ratio = np.full(n, area) / a_base
         band = ()

@@ -35,6 +35,8 @@ def refused(tmp_path, *args):
 @pytest.mark.parametrize("args, names", [
     (["cohort", "--n", "20", "--set", "theta_max_ao=20"], "theta_max_ao"),
     (["cohort", "--n", "20", "--valve", "M1", "--set", "ar_max_ao=0.05"], "ar_max_ao"),
+    (["simulate", "--case", "3", "--set", "theta_max_ao=80"], "theta_max_ao"),  # 27, row 15
+    (["simulate", "--valve", "M1", "--set", "ar_max_ao=0.5"], "ar_max_ao"),
     (["cohort", "--n", "20", "--set", "d_base_ao=10"], "d_base_ao"),
     (["sweep", "--areas", "4.5", "--n", "5"], "--areas"),
     (["cohort", "--n", "1000000000000"], "--n"),
@@ -315,3 +317,87 @@ def test_relative_to_must_name_a_parameter():
     with pytest.raises(InputError, match="relative_to"):
         parse_spec("[parameters.h_cusp_mi]\ndistribution = 'uniform'\nrelative_to = []\n"
                    "low = 0.71\nhigh = 0.71")
+
+
+# ---------------------------------------------------------------- round 3 (issue 27)
+
+
+@pytest.mark.parametrize("areas", ["0.6,0.6", "0.6:0.6:3", "0.8,1.0,0.8"])
+def test_a_sweep_with_an_area_twice_is_refused(tmp_path, areas):
+    """Each area is a group named by it: an area given twice is refused in one line, before
+    anything is written (issue 27, row 5)."""
+    line = refused(tmp_path, "sweep", "--areas", areas, "--n", "4")
+    assert "--areas" in line and "given twice" in line
+    with pytest.raises(InputError, match="given twice"):
+        CohortRequest(areas=(0.6, 0.6), n=4)
+
+
+def test_the_kernel_cache_needs_no_home_directory(monkeypatch, tmp_path):
+    """No HOME and a user without a home directory: the cache goes to XDG_CACHE_HOME when set,
+    else to the temporary folder (issue 27, row 8)."""
+    import pathlib
+
+    import popsim.kernels as kernels
+
+    def no_home():
+        raise RuntimeError("Could not determine home directory")
+
+    monkeypatch.setattr(pathlib.Path, "home", staticmethod(no_home))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert kernels._cache_dir().startswith(str(tmp_path / "xdg" / "popsim"))
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert kernels.user_cache_home() is None
+    monkeypatch.setattr(kernels.tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
+    assert kernels._cache_dir().startswith(str(tmp_path / "tmp" / "popsim-cache"))
+
+
+@pytest.fixture(scope="module")
+def small_severe_cohort(tmp_path_factory):
+    import popsim
+    folder = tmp_path_factory.mktemp("small")
+    popsim.cohort(n=24, grade="severe", seed=2, out=folder / "c.parquet")
+    return folder / "c.parquet"
+
+
+@pytest.mark.parametrize("args", [
+    ["analyze", "c.parquet", "--out", "c.parquet"],
+    ["whatif", "c.parquet", "--out", "./c.parquet"],
+    ["calibrate", "population", "c.parquet", "--out", "c.parquet"],
+    ["simulate", "--member", "c.parquet:0", "--waveform", "c.parquet"],
+])
+def test_an_output_that_is_an_input_is_refused(tmp_path, small_severe_cohort, args):
+    """Writing one of the command's inputs would replace what it reads: refused in one line,
+    before any work, the input untouched (issue 27, row 4)."""
+    import shutil
+    shutil.copy(small_severe_cohort, tmp_path / "c.parquet")
+    before = (tmp_path / "c.parquet").read_bytes()
+    line = refused(tmp_path, *args)
+    assert "other than the command's input" in line
+    assert (tmp_path / "c.parquet").read_bytes() == before
+
+
+def test_calibrating_a_calibrated_table_replaces_its_weights(tmp_path, small_severe_cohort):
+    """A second calibration writes one weight column, readable (issue 27, row 3)."""
+    import shutil
+
+    import popsim
+    shutil.copy(small_severe_cohort, tmp_path / "c.parquet")
+    for source in ("c.parquet", "c-calibrated.parquet"):
+        code, out, err = run_cli(["calibrate", "population", source], cwd=tmp_path)
+        assert code == 0, err
+    twice = pq.read_table(tmp_path / "c-calibrated-calibrated.parquet")
+    assert twice.schema.names.count("weight") == 1
+    once = popsim.read(tmp_path / "c-calibrated.parquet")
+    frame = popsim.read(tmp_path / "c-calibrated-calibrated.parquet")
+    assert len(frame) == len(once) == 24
+    np.testing.assert_allclose(frame["weight"], once["weight"])
+
+
+def test_messages_name_the_option_the_user_gave(tmp_path):
+    """A COUNT of 0 states COUNT's range; sensitivity's --area is named --area, not the
+    sweep's --areas (issue 27, row 17)."""
+    line = refused(tmp_path, "sweep", "--areas", "0.6:1.0:0", "--n", "4")
+    assert "COUNT an integer in [1, " in line
+    code, out, err = run_cli(["sensitivity", "--area", "4.9", "--samples", "2"], cwd=tmp_path)
+    assert code == 2
+    assert err.strip().splitlines()[-1].startswith("popsim: error: --area must be at most")

@@ -189,10 +189,13 @@ def describe_fit(fit: PopulationFit) -> str:
 
 def weighted_table(source: pa.Table, fit: PopulationFit, targets) -> pa.Table:
     """The cohort table with the ``weight`` column appended and the fit in its metadata
-    (popsim_calibration: the targets files, the report, the effective sample size)."""
+    (popsim_calibration: the targets files, the report, the effective sample size). A table
+    calibrated before has its weights replaced: the fit never reads them."""
     target_sets = (targets,) if isinstance(targets, TargetSet) else tuple(targets)
     field = pa.field(WEIGHT.name, pa.float64(), metadata={
         "unit": WEIGHT.unit, "meaning": WEIGHT.meaning})
+    if WEIGHT.name in source.schema.names:
+        source = source.remove_column(source.schema.get_field_index(WEIGHT.name))
     table = source.append_column(field, pa.array(fit.weight))
     about = {"targets": "; ".join(t.name for t in target_sets),
              "targets_source": "; ".join(t.source for t in target_sets),
