@@ -74,7 +74,7 @@ OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol
                  "color-by", "json", "steady", "device", "targets", "figure", "walkers",
                  "steps", "members", "heart-rate", "contractility", "iterations", "fit"}
 ARGUMENT_FIELDS = {"RESULTS": "RESULTS", "kind": "KIND", "KIND": "KIND",
-                   "WIDE": "WIDE"}  # positional
+                   "WIDE": "WIDE", "POSTERIOR": "POSTERIOR"}  # positional
 DEBUG_VARIABLE = "POPSIM_DEBUG"  # set (to anything but 0) to see tracebacks
 TABLE_SUFFIXES = (".parquet", ".csv")
 _debug = os.environ.get(DEBUG_VARIABLE, "0") not in ("", "0")
@@ -882,7 +882,7 @@ def whatif(
         scenarios.append(Scenario(heart_rate_bpm=heart_rate, contractility=contractility))
     for scenario in scenarios:
         scenario.check()
-    frame = read_results(posterior, ["status"])
+    frame = read_results(posterior, ["status"], field="POSTERIOR")
     predictions = predict(frame, scenarios)
     print(format_predictions(predictions))
     _write_table(predictions, out)
@@ -1000,12 +1000,26 @@ def _field_name(field: str) -> str:
     return f"--{field}" if field in OPTION_FIELDS else field
 
 
+def _printable_streams() -> None:
+    """Standard output and error that cannot encode popsim's units and signs (an ASCII
+    terminal: LC_ALL=C without UTF-8 mode) write them as escapes instead of failing."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            "\u00b1\u00b5\u00b2\u2013".encode(stream.encoding or "ascii")
+        except (UnicodeEncodeError, LookupError):
+            try:
+                stream.reconfigure(errors="backslashreplace")
+            except (AttributeError, ValueError):  # not a text stream popsim can reconfigure
+                pass
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: bad input ends in one line and exit code 2, a run that cannot give
     its result in one line and exit code 1, Ctrl-C in exit code 130; --debug (or POPSIM_DEBUG=1)
     shows the traceback of anything unexpected."""
     from popsim.errors import InputError, RunFailed
 
+    _printable_streams()
     global _debug
     _debug = os.environ.get(DEBUG_VARIABLE, "0") not in ("", "0")
     command = typer.main.get_command(app)

@@ -25,15 +25,17 @@ SHARES = (("grades_disagree", "grades disagree"), ("flow_gradient_class", "class
 STATISTICS = ("n", "median", "q25", "q75", "p05", "p95")
 
 
-def read_results(path: str | Path, columns: list[str] | None = None) -> pd.DataFrame:
+def read_results(path: str | Path, columns: list[str] | None = None,
+                 field: str = "RESULTS") -> pd.DataFrame:
     """A popsim results table (popsim.reader.read: ordered categories, units in attrs); a
-    clear error for a missing, unreadable or empty file or a missing column."""
-    frame = read(path)
+    clear error, naming the argument ``field``, for a missing, unreadable or empty file or a
+    missing column."""
+    frame = read(path, field)
     if frame.empty:
-        raise InputError("RESULTS", "a table with at least one row", str(path))
+        raise InputError(field, "a table with at least one row", str(path))
     for column in columns or ():
         if column not in frame.columns:
-            raise InputError("RESULTS", f"a popsim results table (column {column} is missing)",
+            raise InputError(field, f"a popsim results table (column {column} is missing)",
                              str(path))
     return frame
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 import threading
 import time
 from dataclasses import dataclass
@@ -25,6 +26,8 @@ DEFAULT_RTOL = 1e-4   # the paper's setting
 DEFAULT_ATOL = 1e-6
 DEFAULT_RK4_STEP = 1e-4  # s
 MAX_STEPS_PER_BEAT = 200_000
+MAX_STEPS_PER_BEAT_LIMIT = 100_000_000  # the kernels count steps in 64-bit integers; a beat
+# of 10^8 steps is hours of one member's work, no longer a solution being followed
 # Tolerances that can give a solution: below 1e-12 double precision cannot follow, above 0.1
 # a step's error is of the size of the state.
 RTOL_RANGE = (1e-12, 0.1)
@@ -54,8 +57,11 @@ class SolverSettings:
                              self.atol)
         if self.dt is not None and not (0 < self.dt <= 0.1):
             raise InputError("dt", "in (0, 0.1] s", self.dt)
-        if self.max_steps_per_beat < 1:
-            raise InputError("max_steps_per_beat", "an integer >= 1", self.max_steps_per_beat)
+        if not (isinstance(self.max_steps_per_beat, numbers.Integral)
+                and not isinstance(self.max_steps_per_beat, bool)
+                and 1 <= self.max_steps_per_beat <= MAX_STEPS_PER_BEAT_LIMIT):
+            raise InputError("max_steps_per_beat", f"an integer in [1, "
+                             f"{MAX_STEPS_PER_BEAT_LIMIT:,}]", self.max_steps_per_beat)
 
     @property
     def tableau(self):

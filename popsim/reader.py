@@ -5,6 +5,7 @@ order, units and the file's popsim metadata in ``frame.attrs``."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import pandas as pd
@@ -12,7 +13,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.columns import categorical_columns, column_units
-from popsim.errors import InputError
+from popsim.errors import InputError, PopsimWarning
 
 METADATA_PREFIX = b"popsim."
 JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
@@ -37,14 +38,27 @@ def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
                          str(path)) from None
 
 
+def _text(raw: bytes, what: str) -> str | None:
+    """UTF-8 metadata as text; None, with a warning naming it, where it is damaged (the
+    data it describes are read as they are)."""
+    try:
+        return raw.decode()
+    except UnicodeDecodeError:
+        warnings.warn(PopsimWarning(f"{what} is not UTF-8 text (damaged metadata); ignored"))
+        return None
+
+
 def metadata(table: pa.Table) -> dict:
-    """The table's popsim metadata, keys without the 'popsim.' prefix (JSON entries parsed)."""
+    """The table's popsim metadata, keys without the 'popsim.' prefix (JSON entries parsed;
+    a damaged entry left out with a warning)."""
     out = {}
     for key, value in (table.schema.metadata or {}).items():
         if not key.startswith(METADATA_PREFIX):
             continue
-        name = key[len(METADATA_PREFIX):].decode()
-        text = value.decode()
+        name = _text(key[len(METADATA_PREFIX):], f"the metadata key {key!r}")
+        text = None if name is None else _text(value, f"the metadata entry {name!r}")
+        if text is None:
+            continue
         if name in JSON_METADATA:
             try:
                 out[name] = json.loads(text)
@@ -62,14 +76,16 @@ def field_units(table: pa.Table) -> dict[str, str]:
     units = {}
     for field in table.schema:
         meta = field.metadata or {}
-        if b"unit" in meta:
-            units[field.name] = meta[b"unit"].decode()
+        unit = _text(meta[b"unit"], f"the unit of column {field.name!r}") \
+            if b"unit" in meta else None
+        if unit is not None:
+            units[field.name] = unit
         elif field.name in fallback:
             units[field.name] = fallback[field.name]
     return units
 
 
-def read(path: str | Path) -> pd.DataFrame:
+def read(path: str | Path, field: str = "RESULTS") -> pd.DataFrame:
     """A popsim table as a DataFrame: grade, status, sex and valve_model as ordered
     categories (also in files written before they were stored so), ``frame.attrs["units"]``
     (column -> unit) and ``frame.attrs["popsim"]`` (seed, request, provenance, ...). A CSV
@@ -79,10 +95,10 @@ def read(path: str | Path) -> pd.DataFrame:
         try:
             table = pa_csv.read_csv(path)
         except (OSError, pa.ArrowInvalid) as err:
-            raise InputError("RESULTS", f"a readable CSV file ({str(err).splitlines()[0]})",
+            raise InputError(field, f"a readable CSV file ({str(err).splitlines()[0]})",
                              str(path)) from None
     else:
-        table = read_table(path)
+        table = read_table(path, field)
     frame = table.to_pandas()
     for name, categories in categorical_columns().items():
         if name not in frame or isinstance(frame[name].dtype, pd.CategoricalDtype):

@@ -401,3 +401,78 @@ def test_messages_name_the_option_the_user_gave(tmp_path):
     code, out, err = run_cli(["sensitivity", "--area", "4.9", "--samples", "2"], cwd=tmp_path)
     assert code == 2
     assert err.strip().splitlines()[-1].startswith("popsim: error: --area must be at most")
+
+
+def _with_metadata(source, target, change):
+    """A copy of a popsim file with its schema metadata changed by ``change(dict)``."""
+    table = pq.read_table(source)
+    meta = dict(table.schema.metadata)
+    change(meta)
+    pq.write_table(table.replace_schema_metadata(meta), target)
+
+
+def test_damaged_metadata_is_named_and_the_data_still_read(tmp_path, small_severe_cohort):
+    """A metadata entry or a unit that is not UTF-8: a warning names it, the rows read as
+    they are, analyze runs (issue 27, row 16)."""
+    import popsim
+
+    def damage(meta):
+        meta[b"popsim.seed"] = b"\xff"
+
+    _with_metadata(small_severe_cohort, tmp_path / "d.parquet", damage)
+    with pytest.warns(PopsimWarning, match="'seed' is not UTF-8"):
+        frame = popsim.read(tmp_path / "d.parquet")
+    assert len(frame) == 24 and "seed" not in frame.attrs["popsim"]
+    table = pq.read_table(small_severe_cohort)
+    name = "ao_mean_gradient_mmhg"
+    field = table.schema.field(name)
+    table = table.set_column(table.schema.get_field_index(name),
+                             field.with_metadata({b"unit": b"\xff"}), table.column(name))
+    pq.write_table(table, tmp_path / "u.parquet")
+    with pytest.warns(PopsimWarning, match=f"unit of column '{name}'"):
+        frame = popsim.read(tmp_path / "u.parquet")
+    assert frame.attrs["units"][name] == "mmHg"  # popsim's own unit for it
+    code, out, err = run_cli(["analyze", "d.parquet"], cwd=tmp_path)
+    assert code == 0, err
+    assert "popsim: warning:" in err and "Traceback" not in err
+
+
+def test_a_member_files_settings_are_checked_as_a_new_requests(tmp_path, small_severe_cohort):
+    """A cohort file whose request says max_steps_per_beat = 1e30: simulate --member refuses
+    it in one line naming the setting and its range (issue 27, row 19)."""
+    from popsim.engine import SolverSettings
+
+    def huge(meta):
+        request = json.loads(meta[b"popsim.request"])
+        request["fingerprint"]["settings"]["max_steps_per_beat"] = 1e30
+        meta[b"popsim.request"] = json.dumps(request).encode()
+
+    _with_metadata(small_severe_cohort, tmp_path / "m.parquet", huge)
+    line = refused(tmp_path, "simulate", "--member", "m.parquet:0")
+    assert "max_steps_per_beat must be an integer in [1, 100,000,000]" in line
+    for bad in (1e30, 0, True, 2.5, 10**9):
+        with pytest.raises(InputError, match="max_steps_per_beat"):
+            SolverSettings(max_steps_per_beat=bad)
+    assert SolverSettings(max_steps_per_beat=np.int64(1000)).max_steps_per_beat == 1000
+
+
+def test_whatif_names_its_posterior_argument(tmp_path):
+    """whatif's positional argument is POSTERIOR, and errors say so (issue 27, row 17)."""
+    line = refused(tmp_path, "whatif", "missing.parquet", "--area", "1.0")
+    assert "argument POSTERIOR" in line
+
+
+def test_an_ascii_terminal_gets_escapes_not_a_crash(tmp_path, small_severe_cohort):
+    """LC_ALL=C without UTF-8 mode: the plus-minus signs of calibrate population's report come
+    out as escapes, exit 0 (issue 27, row 20)."""
+    import shutil
+    import subprocess
+    import sys
+    shutil.copy(small_severe_cohort, tmp_path / "c.parquet")
+    env = dict(os.environ, LC_ALL="C", LANG="C", PYTHONUTF8="0", PYTHONCOERCECLOCALE="0")
+    env.pop("PYTHONIOENCODING", None)
+    result = subprocess.run([sys.executable, "-m", "popsim", "calibrate", "population",
+                             "c.parquet"], cwd=tmp_path, env=env, capture_output=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr.decode(errors="replace")
+    assert result.stdout.isascii() and b"\\xb1" in result.stdout
