@@ -603,7 +603,7 @@ def sensitivity(
                             **kind)
     set_threads(threads)
     names = parameters.split(",") if parameters else None
-    problem = problem_from_spec(request.spec, names)
+    problem = problem_from_spec(request.spec, names, tuple(request.sets))
     check_base_samples(samples)
     runs = run_count(problem, samples)
     if not quiet:

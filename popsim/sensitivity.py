@@ -29,12 +29,18 @@ from popsim.tables import SUMMARY_NAMES
 OUTPUTS = ("ao_mean_gradient_mmhg", "ao_peak_velocity_m_s")
 
 
-def problem_from_spec(spec: CohortSpec, names: list[str] | None = None) -> dict:
-    """SALib problem: each varied parameter (not a relative_to ratio) over its support, the
-    truncation range, or mean +- 2 sd (pooled over sex) where the definition has none."""
+def problem_from_spec(spec: CohortSpec, names: list[str] | None = None,
+                      fixed: tuple[str, ...] = ()) -> dict:
+    """SALib problem: each varied parameter (not a relative_to ratio, not one of ``fixed``,
+    the --set ones) over its support, the truncation range, or mean +- 2 sd (pooled over sex)
+    where the definition has none. A parameter both fixed and asked for is refused."""
+    for name in names or ():
+        if name in fixed:
+            raise InputError("parameters", "parameters not fixed by --set", name)
     chosen, bounds = [], []
     for dist in spec.parameters:
-        if dist.relative_to is not None or (names and dist.name not in names):
+        if dist.relative_to is not None or (names and dist.name not in names) or \
+                dist.name in fixed:
             continue
         if dist.distribution == "uniform":
             low, high = min(dist.low), max(dist.high)

@@ -476,3 +476,30 @@ def test_an_ascii_terminal_gets_escapes_not_a_crash(tmp_path, small_severe_cohor
                             timeout=600)
     assert result.returncode == 0, result.stderr.decode(errors="replace")
     assert result.stdout.isascii() and b"\\xb1" in result.stdout
+
+
+def test_a_parameter_fixed_by_set_is_not_varied_by_sensitivity(tmp_path):
+    """sensitivity --set NAME=VALUE leaves NAME out of the Saltelli design; asking to vary it
+    too is refused in one line (issue 27, row 6)."""
+    from popsim.cohorts.spec import load_spec
+    from popsim.sensitivity import problem_from_spec
+
+    spec = load_spec(None)
+    assert "heart_period" in problem_from_spec(spec)["names"]
+    assert "heart_period" not in problem_from_spec(spec, None, ("heart_period",))["names"]
+    line = refused(tmp_path, "sensitivity", "--area", "0.8", "--samples", "2", "--parameters",
+                   "lv_es,heart_period", "--set", "heart_period=0.8")
+    assert "--parameters must be parameters not fixed by --set" in line
+
+
+@pytest.mark.parametrize("name, value", [("lv_es", -1.0), ("heart_period", np.nan),
+                                         ("heart_period", 0.01)])
+def test_whatif_checks_its_rows_as_simulate_member_does(tmp_path, small_severe_cohort, name,
+                                                         value):
+    """An edited posterior with an impossible parameter is refused in one line, not run to
+    empty predictions (issue 27, row 12)."""
+    frame = pq.read_table(small_severe_cohort).to_pandas()
+    frame.loc[frame.index[0], name] = value
+    frame.to_parquet(tmp_path / "p.parquet")
+    line = refused(tmp_path, "whatif", "p.parquet", "--area", "1.0")
+    assert "argument POSTERIOR must be rows a cohort could have made" in line and name in line

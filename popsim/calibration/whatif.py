@@ -15,7 +15,7 @@ from popsim.engine import run_cohort
 from popsim.errors import InputError
 from popsim.kernels import layout
 from popsim.model import base_area_cm2
-from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES
+from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
 from popsim.results import default_timing
 from popsim.statistics import weighted_quantiles
 from popsim.tables import STATES, SUMMARY_NAMES
@@ -93,6 +93,12 @@ def table_members(table: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray, np.nda
     if len(models) != 1:
         raise InputError("POSTERIOR", "a table of one valve model", sorted(models))
     params = ok[list(PARAMETER_NAMES)].to_numpy(float).T.copy()
+    for row, vector in zip(ok.index, params.T):  # as simulate --member checks its row
+        try:
+            check_vector(vector)
+        except InputError as err:
+            raise InputError("POSTERIOR", f"rows a cohort could have made (row {row}: {err})"
+                             ) from None
     starts = ok[[initial_state_column(s.name, s.unit) for s in STATES]].to_numpy(float)
     return ok, params, starts, models.pop()
 
