@@ -532,13 +532,16 @@ def analyze(
     systolic pressure, the ejection time beside the one the timing law's regression predicts
     for the members' heart rates; the share whose grades by area, gradient and velocity
     disagree; and, for valves severe by area, the share of each flow-gradient class."""
-    from popsim.analysis import describe, format_table, read_results
+    from popsim.analysis import describe, format_table, read_results, unweighted_groups
 
     out = out or results.with_name(results.stem + "-summary.parquet")
     _check_table_target(out, (results,))
     frame = read_results(results, ["status"])
     summary = describe(frame, by)
     print(format_table(summary))
+    for group in unweighted_groups(frame, by):
+        print(f"{group}: no weight (the calibration gave every member weight 0), so no "
+              "weighted statistic")
     _write_table(summary, out)
     print(f"wrote {out}")
 

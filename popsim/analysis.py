@@ -11,7 +11,7 @@ from popsim.cohorts.grades import GRADES
 from popsim.errors import InputError
 from popsim.columns import WEIGHT as WEIGHT_COLUMN
 from popsim.reader import read
-from popsim.statistics import weighted_quantiles
+from popsim.statistics import member_weights, weighted_quantiles
 
 WEIGHT = WEIGHT_COLUMN.name  # a calibrated cohort's member weights
 
@@ -71,7 +71,7 @@ def describe(frame: pd.DataFrame, by: str | None = None,
         order = [g for g in GRADES if g in groups] + [g for g in groups if g not in GRADES]
         groups = {g: groups[g] for g in order}
     for group, members in groups.items():
-        weights = members[WEIGHT].to_numpy(float) if WEIGHT in members else \
+        weights = member_weights(members[WEIGHT]) if WEIGHT in members else \
             np.ones(len(members))
         for quantity in quantities:
             values = members[quantity].to_numpy(float)
@@ -101,14 +101,28 @@ def shares(values: pd.Series, column: str, label: str, weights: np.ndarray | Non
     non-empty value among the members that have one; weighted by ``weights`` if given."""
     weights = np.ones(len(values)) if weights is None else np.asarray(weights, dtype=float)
     if values.dtype == bool:
-        yield column, len(values), float(np.sum(weights * values) / np.sum(weights))
+        total = np.sum(weights)
+        yield column, len(values), (float(np.sum(weights * values) / total) if total > 0
+                                    else np.nan)
         return
     text = values.astype(str).to_numpy()
     present = text != ""
     total = np.sum(weights[present])
     for value in sorted(set(text[present])):
         yield (f"{label}: {value}", int(present.sum()),
-               float(np.sum(weights[present & (text == value)]) / total))
+               float(np.sum(weights[present & (text == value)]) / total) if total > 0
+               else np.nan)
+
+
+def unweighted_groups(frame: pd.DataFrame, by: str | None = None) -> list[str]:
+    """The groups of a calibrated table whose ok members all have weight 0: the calibration
+    left them out, so their weighted statistics are empty (NaN)."""
+    if WEIGHT not in frame or "status" not in frame:
+        return []
+    ok = frame[frame["status"] == "ok"]
+    by = by or grouping(frame)
+    totals = ok.groupby(ok[by], observed=True)[WEIGHT].sum()
+    return [str(group) for group, total in totals.items() if not total > 0]
 
 
 def format_table(summary: pd.DataFrame) -> str:

@@ -26,7 +26,7 @@ from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.echo import FLOW_GRADIENT_CLASSES, THRESHOLDS  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
 from popsim.parameters import PARAMETERS  # noqa: E402
-from popsim.statistics import weighted_quantiles  # noqa: E402
+from popsim.statistics import member_weights, weighted_quantiles  # noqa: E402
 
 FORMATS = (".png", ".svg", ".pdf")
 DPI = 200
@@ -317,7 +317,7 @@ def box_statistics(members: pd.DataFrame, column: str) -> dict:
     """A box of ``column``: quartiles, median and 5-95% whiskers, weighted by a calibrated
     table's weight column."""
     values = members[column].to_numpy(float)
-    weights = members[WEIGHT].to_numpy(float) if WEIGHT in members else np.ones(values.size)
+    weights = member_weights(members[WEIGHT]) if WEIGHT in members else np.ones(values.size)
     finite = np.isfinite(values)
     if not finite.any():
         return {"med": np.nan, "q1": np.nan, "q3": np.nan, "whislo": np.nan, "whishi": np.nan}

@@ -503,3 +503,35 @@ def test_whatif_checks_its_rows_as_simulate_member_does(tmp_path, small_severe_c
     frame.to_parquet(tmp_path / "p.parquet")
     line = refused(tmp_path, "whatif", "p.parquet", "--area", "1.0")
     assert "argument POSTERIOR must be rows a cohort could have made" in line and name in line
+
+
+def _weighted_copy(source, target, weights):
+    import pyarrow as pa
+    table = pq.read_table(source)
+    pq.write_table(table.append_column("weight", pa.array(weights, pa.float64())), target)
+
+
+def test_a_group_without_weight_is_reported_and_bad_weights_refused(tmp_path,
+                                                                    small_severe_cohort):
+    """Weight 0 for a whole group: analyze, plot and the API say so instead of failing;
+    a negative, NaN or infinite weight is refused in one line (issue 27, row 2)."""
+    from popsim.analysis import describe
+    from popsim.statistics import weighted_quantiles
+
+    assert np.isnan(weighted_quantiles([1.0, 2.0], [0.0, 0.0], [0.5])).all()
+    _weighted_copy(small_severe_cohort, tmp_path / "z.parquet", np.zeros(24))
+    code, out, err = run_cli(["analyze", "z.parquet"], cwd=tmp_path)
+    assert code == 0, err
+    assert "severe: no weight" in out
+    import popsim
+    summary = describe(popsim.read(tmp_path / "z.parquet"))
+    assert summary["median"].isna().all()
+    code, out, err = run_cli(["plot", "distributions", "z.parquet", "--out", "z.png"],
+                             cwd=tmp_path)
+    assert code == 0, err
+    for bad in (np.inf, -1.0, np.nan):
+        weights = np.ones(24)
+        weights[3] = bad
+        _weighted_copy(small_severe_cohort, tmp_path / "b.parquet", weights)
+        line = refused(tmp_path, "analyze", "b.parquet")
+        assert "weight must be finite and at least 0 for every member" in line

@@ -17,7 +17,7 @@ from popsim.kernels import layout
 from popsim.model import base_area_cm2
 from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
 from popsim.results import default_timing
-from popsim.statistics import weighted_quantiles
+from popsim.statistics import member_weights, weighted_quantiles
 from popsim.tables import STATES, SUMMARY_NAMES
 from popsim.columns import initial_state_column
 from popsim.valve_models import valve_model_code
@@ -109,7 +109,7 @@ def predict(table: pd.DataFrame, scenarios: list[Scenario]) -> pd.DataFrame:
     for scenario in scenarios:
         scenario.check()
     ok, params, starts, valve = table_members(table)
-    weights = ok["weight"].to_numpy(float) if "weight" in ok else np.ones(len(ok))
+    weights = member_weights(ok["weight"]) if "weight" in ok else np.ones(len(ok))
     code = valve_model_code(valve)
     rows = []
     male = (ok["sex"].astype(str) == "male").to_numpy() if "sex" in ok else \
