@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import inspect
 import json
@@ -130,15 +131,27 @@ def _parse_sets(pairs: list[str]) -> dict[str, float]:
     return out
 
 
+@contextlib.contextmanager
+def _writing(*outs: Path):
+    """Hold the output lock of every path in ``outs`` while the block writes them: a cohort
+    or another command writing the same file meanwhile is refused (popsim.outputs)."""
+    from popsim.outputs import OutputLock
+    with contextlib.ExitStack() as stack:
+        for out in outs:
+            stack.enter_context(OutputLock(out, " ".join(["popsim", *sys.argv[1:]])))
+        yield
+
+
 def _write_table(frame, out: Path) -> None:
     """A small result table as Parquet or CSV, by the suffix of ``out`` (TABLE_SUFFIXES)."""
     import pyarrow as pa
     from popsim.io import write_csv_atomically, write_table_atomically
     table = pa.Table.from_pandas(frame, preserve_index=False)
-    if out.suffix.lower() == ".csv":
-        write_csv_atomically(table, out)
-    else:
-        write_table_atomically(table, out)
+    with _writing(out):
+        if out.suffix.lower() == ".csv":
+            write_csv_atomically(table, out)
+        else:
+            write_table_atomically(table, out)
 
 
 def _check_table_target(out: Path, inputs: tuple[Path, ...] = ()) -> None:
@@ -686,7 +699,8 @@ def plot(
             result = run(valve=valve.value, case=case, waveform=True)
             title = f"{valve.value}, case {case}"
         figure = plots.waveforms(result.waveform, f"popsim {title}: last beat")
-    plots.save(figure, out)
+    with _writing(out):
+        plots.save(figure, out)
     print(f"wrote {out}")
 
 
@@ -739,12 +753,13 @@ def calibrate_population(
     frame = table.to_pandas()
     fit = fit_population(frame, chosen)
     print(describe_fit(fit))
-    write_table_atomically(weighted_table(table, fit, chosen), out)
     usable = fit.usable
     panels = [{"name": t.observable, "unit": t.unit, "mean": t.mean, "sd": t.sd,
                "values": observable(t.observable).values(frame)[usable]}
               for t in chosen[0].targets]
-    plots.save(plots.population_fit(panels, fit.weight[usable], chosen[0].name), figure)
+    with _writing(out, figure):
+        write_table_atomically(weighted_table(table, fit, chosen), out)
+        plots.save(plots.population_fit(panels, fit.weight[usable], chosen[0].name), figure)
     print(f"wrote {out} and {figure}")
 
 
@@ -846,10 +861,11 @@ def calibrate_patient(
     print(f"acceptance {posterior.acceptance:.2f}, {posterior.evaluations} model runs; "
           "not identified by these data: " + (", ".join(
               summary.parameter[~summary.identified]) or "none"))
-    write_table_atomically(posterior_table(model, posterior, members, seed, " ".join(
-        ["popsim", *sys.argv[1:]])), out)
-    plots.save(plots.corner(posterior.samples, posterior.names, summary["identified"].tolist()),
-               figure)
+    with _writing(out, figure):
+        write_table_atomically(posterior_table(model, posterior, members, seed, " ".join(
+            ["popsim", *sys.argv[1:]])), out)
+        plots.save(plots.corner(posterior.samples, posterior.names,
+                                summary["identified"].tolist()), figure)
     print(f"wrote {out} and {figure}")
 
 
@@ -940,7 +956,8 @@ def export(
     out = out or results.with_suffix(".csv")
     check_output_path(out, "out", (".csv",))
     table = read_table(results)
-    write_csv_atomically(table, out)
+    with _writing(out):
+        write_csv_atomically(table, out)
     print(f"wrote {out} ({table.num_rows} rows, {table.num_columns} columns)")
 
 

@@ -35,7 +35,8 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
                       directory: bool = False) -> Path:
     """Refuse ``path`` now if writing it later would fail or destroy something: the wrong
     suffix, a directory where a file goes (or a file where a directory goes), a parent that is
-    not a directory, a place this process may not write. Creates nothing."""
+    not a directory, a place this process may not write, an output another live popsim
+    process is writing (its lock). Creates nothing."""
     path = Path(path)
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise InputError(field, "a path ending in " + " or ".join(suffixes), str(path))
@@ -55,6 +56,8 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(field, f"a path in a directory this user may write ({folder} is not "
                          "writable)", str(path))
+    if not directory:
+        check_unlocked(path)
     return path
 
 

@@ -535,3 +535,21 @@ def test_a_group_without_weight_is_reported_and_bad_weights_refused(tmp_path,
         _weighted_copy(small_severe_cohort, tmp_path / "b.parquet", weights)
         line = refused(tmp_path, "analyze", "b.parquet")
         assert "weight must be finite and at least 0 for every member" in line
+
+
+@pytest.mark.parametrize("args", [
+    ["analyze", "c.parquet", "--out", "held.parquet"],
+    ["export", "c.parquet", "--out", "held.csv"],
+    ["plot", "distributions", "c.parquet", "--out", "held.png"],
+    ["calibrate", "population", "c.parquet", "--out", "held.parquet"],
+])
+def test_every_writing_command_refuses_a_held_output(tmp_path, small_severe_cohort, args):
+    """While another popsim process writes an output (its lock), analyze, export, plot and
+    calibrate refuse it in one line naming the holder (issue 27, row 13)."""
+    import shutil
+    shutil.copy(small_severe_cohort, tmp_path / "c.parquet")
+    held = tmp_path / args[args.index("--out") + 1]
+    with OutputLock(held, "popsim cohort --out held"):
+        line = refused(tmp_path, *args)
+    assert "free of other writers" in line and f"pid {os.getpid()}" in line
+    assert not held.exists()
