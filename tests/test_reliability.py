@@ -319,7 +319,7 @@ def test_relative_to_must_name_a_parameter():
                    "low = 0.71\nhigh = 0.71")
 
 
-# ---------------------------------------------------------------- outputs, weights, metadata, messages
+# ------------------------------------------------ outputs, weights, metadata, messages
 
 
 @pytest.mark.parametrize("areas", ["0.6,0.6", "0.6:0.6:3", "0.8,1.0,0.8"])
