@@ -172,12 +172,7 @@ def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None 
     vector = np.zeros((layout.N_PARAMS, 1))
     arguments, _ = _cohort_arguments(vector, 0, settings, 1, 1, 0.0, None)
     n_stages = settings.tableau.c.shape[0]
-    member_arguments = (
-        vector[:, 0], 0, *_tableau_args(settings), settings.rtol, settings.atol,
-        settings.fixed_step, 1, 1, 0.0, settings.max_steps_per_beat, paper_starts(1)[0],
-        np.empty(layout.N_STATES), np.empty(N_SUMMARIES), np.empty(N_SUMMARIES),
-        np.zeros(layout.N_COUNTERS, dtype=np.int64), True, np.empty((1, N_WAVE_COLUMNS)),
-        np.zeros(1, dtype=np.int64))
+    member_arguments = _member_arguments(vector[:, 0], 0, settings, 1, 1, 0.0, None, 1)
     pending = [(simulate_member, _signature(member_arguments))]
     if settings.device == "cuda":
         from popsim.kernels.gpu import cohort_kernel_for
@@ -214,24 +209,30 @@ def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None 
     return elapsed
 
 
+def _member_arguments(vector: np.ndarray, valve_code: int, settings: SolverSettings,
+                      beats_min: int, beats_max: int, steady_tol: float, start,
+                      max_rows: int) -> tuple:
+    """The one-member kernel's arguments (simulate_member), its outputs among them: y_end,
+    summary, previous, counters, wave and wave_count."""
+    y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
+    return (np.ascontiguousarray(vector, dtype=np.float64), check_valve_code(valve_code),
+            *_tableau_args(settings), settings.rtol, settings.atol, settings.fixed_step,
+            beats_min, beats_max, steady_tol, settings.max_steps_per_beat, y_start,
+            np.empty(layout.N_STATES), np.full(N_SUMMARIES, np.nan),
+            np.full(N_SUMMARIES, np.nan), np.zeros(layout.N_COUNTERS, dtype=np.int64), True,
+            np.empty((max_rows, N_WAVE_COLUMNS)), np.zeros(1, dtype=np.int64))
+
+
 def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: SolverSettings,
                              beats: int, max_rows: int = 400_000, start=None,
                              steady_tol: float = 0.0, beats_min: int | None = None):
     """One member, recording the last beat's accepted points: exactly ``beats`` beats, or with
     steady_tol > 0 from beats_min up to ``beats`` until the beat-to-beat change is below it."""
-    p = np.ascontiguousarray(vector, dtype=np.float64)
-    summary = np.full(N_SUMMARIES, np.nan)
-    previous = np.full(N_SUMMARIES, np.nan)
-    counters = np.zeros(layout.N_COUNTERS, dtype=np.int64)
-    wave = np.empty((max_rows, N_WAVE_COLUMNS))
-    wave_count = np.zeros(1, dtype=np.int64)
-    y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
-    y_end = np.empty(layout.N_STATES)
-    status, n_beats, change = simulate_member(
-        p, check_valve_code(valve_code), *_tableau_args(settings), settings.rtol, settings.atol,
-        settings.fixed_step, beats if beats_min is None else beats_min, beats, steady_tol,
-        settings.max_steps_per_beat, y_start, y_end, summary, previous, counters, True, wave,
-        wave_count)
+    arguments = _member_arguments(vector, valve_code, settings,
+                                  beats if beats_min is None else beats_min, beats,
+                                  steady_tol, start, max_rows)
+    status, n_beats, change = simulate_member(*arguments)
+    y_end, summary, previous, counters, _, wave, wave_count = arguments[-7:]
     return dict(summaries=summary[None], previous=previous[None], counters=counters[None],
                 status=np.array([status]), beats=np.array([n_beats]), change=np.array([change]),
                 ends=y_end[None],
