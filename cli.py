@@ -458,7 +458,7 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
         what = "partitions" if scheduler == "dask" else "chunks"
         print(f"\ninterrupted: the finished {what} are kept in {out}.parts; rerun the same "
               "command with --resume to complete it", file=sys.stderr)
-        sys.exit(130)
+        _end_interrupted()
     finally:
         progress.close()
     if not quiet:
@@ -1010,8 +1010,28 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
               file=sys.stderr, end="")
 
 
+INTERRUPTED = 130  # the exit code of a run ended by Ctrl-C or SIGTERM
+
+
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
+
+
+def _end_interrupted() -> None:
+    """Exit 130. A kernel call the signal cut short runs on in a thread of its own
+    (popsim.engine.call_interruptibly); whatever was saved is saved and the locks are
+    released by now, so the process ends at once rather than wait for it."""
+    engine = sys.modules.get("popsim.engine")
+    if engine is not None and engine.kernel_running():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(INTERRUPTED)
+    sys.exit(INTERRUPTED)
+
+
+def _fail_interrupted() -> None:
+    print("popsim: error: interrupted", file=sys.stderr)
+    _end_interrupted()
 
 
 def _field_name(field: str) -> str:
@@ -1048,7 +1068,9 @@ def main(argv: list[str] | None = None) -> None:
     if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:  # a kill ends as Ctrl-C does:
         signal.signal(signal.SIGTERM, _interrupt)          # what is saved stays, locks go
     try:
-        command.main(args=argv, prog_name="popsim", standalone_mode=False)
+        code = command.main(args=argv, prog_name="popsim", standalone_mode=False)
+        if code == INTERRUPTED:  # typer turns a KeyboardInterrupt into a returned 130
+            raise KeyboardInterrupt
     except InputError as err:
         got = "" if err.got is None else f" (got {err.got!r})"
         _fail(f"{_field_name(err.field)} must be {err.allowed}{got}")
@@ -1058,7 +1080,7 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(0)
         _fail(err.format_message().replace("\n", " "))
     except (typer.Abort, KeyboardInterrupt):
-        _fail("interrupted", 130)
+        _fail_interrupted()
     except RunFailed as err:
         _fail(str(err), 1)
     except MemoryError:

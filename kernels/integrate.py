@@ -189,12 +189,13 @@ def integrate_beat(p, c, valve_model, tableau, rtol, atol, dt_fixed, max_steps_p
     return L.STATUS_OK, h, n_trail
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
                     rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
                     max_steps_per_beat, y_start, y_end_out, summary_out, previous_out,
                     counters_out, record, wave, wave_count):
-    """integrate_member with a workspace of its own (one member; kernels/workspace.py)."""
+    """integrate_member with a workspace of its own (one member; kernels/workspace.py). It
+    releases the GIL (nogil), so a caller waiting on it still acts on signals."""
     return integrate_member(
         p, valve_model, (tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order),
         (rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat),

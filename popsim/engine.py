@@ -103,6 +103,43 @@ def check_valve_code(valve_code: int) -> int:
     return int(valve_code)
 
 
+KERNEL_THREAD_NAME = "popsim-kernel"
+SIGNAL_POLL_S = 0.2
+
+
+def call_interruptibly(kernel: Callable, *arguments):
+    """kernel(*arguments) for a kernel that releases the GIL (nogil), run in a thread of its
+    own while the main thread waits in slices of SIGNAL_POLL_S, so that Ctrl-C (and SIGTERM,
+    which the command line turns into Ctrl-C) interrupts the caller within a fraction of a
+    second instead of after the call, which can take minutes. An interrupted call is left to
+    finish in the background and its outputs are never read; the command line ends the
+    process at once (kernel_running). Off the main thread, where no signal arrives, the
+    kernel is called directly."""
+    if threading.current_thread() is not threading.main_thread():
+        return kernel(*arguments)
+    outcome: dict = {}
+
+    def call() -> None:
+        try:
+            outcome["value"] = kernel(*arguments)
+        except BaseException as err:  # handed to the caller below
+            outcome["error"] = err
+
+    worker = threading.Thread(target=call, name=KERNEL_THREAD_NAME, daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(SIGNAL_POLL_S)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
+def kernel_running() -> bool:
+    """Whether an interrupted kernel call is still running in the background."""
+    return any(thread.name == KERNEL_THREAD_NAME and thread.is_alive()
+               for thread in threading.enumerate())
+
+
 def _cohort_arguments(params: np.ndarray, valve_code: int, settings: SolverSettings,
                       beats_min: int, beats_max: int, steady_tol: float,
                       starts: np.ndarray | None) -> tuple[tuple, dict]:
@@ -136,8 +173,8 @@ def launch_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
             finish()
             return out
         return collect
-    simulate_cohort(*arguments, cohort_workspace(arguments[0].shape[1],
-                                                 settings.tableau.c.shape[0]))
+    call_interruptibly(simulate_cohort, *arguments,
+                       cohort_workspace(arguments[0].shape[1], settings.tableau.c.shape[0]))
     return lambda: out
 
 
@@ -231,7 +268,7 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
     arguments = _member_arguments(vector, valve_code, settings,
                                   beats if beats_min is None else beats_min, beats,
                                   steady_tol, start, max_rows)
-    status, n_beats, change = simulate_member(*arguments)
+    status, n_beats, change = call_interruptibly(simulate_member, *arguments)
     y_end, summary, previous, counters, _, wave, wave_count = arguments[-7:]
     return dict(summaries=summary[None], previous=previous[None], counters=counters[None],
                 status=np.array([status]), beats=np.array([n_beats]), change=np.array([change]),

@@ -1,10 +1,12 @@
-"""Stiff-phase steps against Tsit5 at matched error, valve model 1, in one process, one thread:
-RKC (research/rkc.py, stabilized explicit, order 2), ROS34PW2 (research/rosenbrock.py,
-linearly implicit with the valves' Jacobian, a W-method of order 3) and Rodas5P
-(research/rodas.py, order 5 with the exact Jacobian, here with the valves') on popsim's
-right-hand side.
+"""Stiff-phase steps against Tsit5 at matched error, in one process, one thread: RKC
+(research/rkc.py, stabilized explicit, order 2), ROS34PW2 (research/rosenbrock.py, linearly
+implicit with the valves' Jacobian, a W-method of order 3) and Rodas5P (research/rodas.py,
+order 5 with the exact Jacobian, here with the valves') on popsim's right-hand side.
 
-    python research/bench_stiff_steps.py [--members 200] [--json FILE.json]
+    python research/bench_stiff_steps.py [--valve M1|M3] [--members 200] [--json FILE.json]
+
+Valve model 1 runs all four; valve model 3 runs Tsit5 and RKC, the one of the three with
+leaflet stops (the two linearly implicit steps have a Jacobian of the orifice flows only).
 
 Members: the paper's cases 1, 3 and 5 and ``--members`` members of the default severe cohort
 (seed 1, their parameters under M1), each 10 beats from the paper's start over a ladder of
@@ -26,10 +28,11 @@ import time
 import numba
 import numpy as np
 
-from bench_rosenbrock import case_vector, matched_time, rosenbrock_run, tsit5_run  # beside
+from bench_rosenbrock import case_vector, matched_time, rosenbrock_run  # beside
 from rkc import rkc_beats  # research/rkc.py, beside this
 from rodas import rodas_beats, tableau_args as rodas_args  # research/rodas.py
 from popsim.bench.comparison import state_error
+from popsim.engine import SolverSettings, run_cohort
 from popsim.kernels import layout as L
 from popsim.virtual_cohort import CohortRequest, sample_members
 
@@ -39,12 +42,21 @@ MATCHED_ERRORS = (1e-4, 1e-5)
 REFERENCE_RTOL = 1e-10
 
 
-def rkc_runner(spectral_every: int):
+def tsit5_runner(valve: int):
+    def run(vector, rtol):
+        out = run_cohort(vector[:, None], valve, SolverSettings(rtol=rtol, atol=rtol / 100),
+                         BEATS, BEATS, 0.0)
+        counters = out["counters"][0]
+        return out["ends"][0], counters[0], counters[2]
+    return run
+
+
+def rkc_runner(valve: int, spectral_every: int):
     def run(vector, rtol):
         end = np.empty(L.N_STATES)
-        counters = np.zeros(4, dtype=np.int64)
+        counters = np.zeros(5, dtype=np.int64)
         stages = np.zeros(1, dtype=np.int64)
-        status = rkc_beats(vector, BEATS, rtol, rtol / 100, spectral_every,
+        status = rkc_beats(vector, valve, BEATS, rtol, rtol / 100, spectral_every,
                            np.full(L.N_STATES, np.nan), end, counters, stages)
         if status != L.STATUS_OK:
             raise RuntimeError(f"rkc failed at rtol {rtol}: status {status}")
@@ -62,16 +74,24 @@ def rodas_run(vector, rtol):
     return end, counters[0], counters[2]
 
 
-METHODS = {"tsit5": tsit5_run, "rkc": rkc_runner(1), "rkc-every-25": rkc_runner(25),
-           "ros34pw2": rosenbrock_run, "rodas5p": rodas_run}
+def methods_for(valve_name: str) -> dict:
+    """The methods measured for a valve model: the linearly implicit ones only without
+    leaflets (their Jacobian is the orifice flows')."""
+    valve = getattr(L, valve_name.upper())
+    methods = {"tsit5": tsit5_runner(valve), "rkc": rkc_runner(valve, 1),
+               "rkc-every-25": rkc_runner(valve, 25)}
+    if not L.HAS_LEAFLETS[valve]:
+        methods.update({"ros34pw2": rosenbrock_run, "rodas5p": rodas_run})
+    return methods
 
 
-def ladder(vectors: list[np.ndarray], references: list[np.ndarray], repeats: int) -> dict:
+def ladder(methods: dict, vectors: list[np.ndarray], references: list[np.ndarray],
+           repeats: int) -> dict:
     """Per method and tolerance: error (median over vectors), ms for all vectors (median of
     repeats), steps and evaluations per beat (mean over vectors)."""
-    rows = {name: [] for name in METHODS}
+    rows = {name: [] for name in methods}
     for rtol in RTOLS:
-        for name, run in METHODS.items():
+        for name, run in methods.items():
             run(vectors[0], rtol)  # compiled or loaded: not timed
             times = []
             for _ in range(repeats):
@@ -97,7 +117,7 @@ def report_rows(title: str, rows: dict) -> dict:
     for error in MATCHED_ERRORS:
         t_ts = matched_time(rows["tsit5"], error)
         matched[f"{error:.0e}"] = {}
-        for name in METHODS:
+        for name in rows:
             if name == "tsit5":
                 continue
             t_m = matched_time(rows[name], error)
@@ -108,35 +128,39 @@ def report_rows(title: str, rows: dict) -> dict:
     return matched
 
 
-def cohort_vectors(n: int) -> list[np.ndarray]:
-    members = sample_members(CohortRequest(n=n, grade="severe", seed=1, valve="M1"))
+def cohort_vectors(n: int, valve_name: str) -> list[np.ndarray]:
+    members = sample_members(CohortRequest(n=n, grade="severe", seed=1, valve=valve_name))
     return [np.ascontiguousarray(members.params[:, m]) for m in range(n)]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--valve", choices=("M1", "M3"), default="M1")
     parser.add_argument("--members", type=int, default=200)
     parser.add_argument("--json", dest="json_path")
     args = parser.parse_args()
     numba.set_num_threads(1)
+    methods = methods_for(args.valve)
+    reference_run = methods["tsit5"]
     report = {"machine": platform.processor() or platform.machine(),
-              "numba": numba.__version__, "beats": BEATS, "cases": {}}
-    print("Stiff-phase steps against Tsit5, valve model 1, 10 beats, one thread")
-    print(f"command: python research/bench_stiff_steps.py --members {args.members}")
+              "numba": numba.__version__, "beats": BEATS, "valve": args.valve, "cases": {}}
+    print(f"Stiff-phase steps against Tsit5, valve model {args.valve}, {BEATS} beats, one thread")
+    print(f"command: python research/bench_stiff_steps.py --valve {args.valve} "
+          f"--members {args.members}")
     for case in (1, 3, 5):
         vector = case_vector(case)
-        reference = tsit5_run(vector, REFERENCE_RTOL)[0]
-        rows = ladder([vector], [reference], repeats=3)
+        reference = reference_run(vector, REFERENCE_RTOL)[0]
+        rows = ladder(methods, [vector], [reference], repeats=3)
         report["cases"][case] = {"rows": rows,
                                  "time_ratio_at_matched_error": report_rows(f"case {case}",
                                                                             rows)}
     if args.members:
-        vectors = cohort_vectors(args.members)
-        references = [tsit5_run(v, REFERENCE_RTOL)[0] for v in vectors]
-        rows = ladder(vectors, references, repeats=1)
+        vectors = cohort_vectors(args.members, args.valve)
+        references = [reference_run(v, REFERENCE_RTOL)[0] for v in vectors]
+        rows = ladder(methods, vectors, references, repeats=1)
         report["cohort"] = {"members": args.members, "rows": rows,
                             "time_ratio_at_matched_error": report_rows(
-                                f"{args.members} severe cohort members (M1)", rows)}
+                                f"{args.members} severe cohort members ({args.valve})", rows)}
     if args.json_path:
         with open(args.json_path, "w") as fh:
             json.dump(report, fh, indent=1)

@@ -1,9 +1,10 @@
 """Experimental: the second-order Runge-Kutta-Chebyshev method (RKC; Sommeijer, Shampine &
-Verwer, J. Comput. Appl. Math. 88:315, 1998, as their rkc.f steps it) for valve model 1, to
+Verwer, J. Comput. Appl. Math. 88:315, 1998, as their rkc.f steps it) for any valve model, to
 measure what a stabilized explicit step gains in the stiff ejection phase
 (research/bench_stiff_steps.py). Cohorts and `popsim simulate` use Tsit5 (kernels/integrate.py);
-this module integrates beats and returns the end state only, without summaries, waveforms or
-leaflet events, on the same right-hand side, breakpoints and error norm as Tsit5.
+this module integrates beats and returns the end state only, without summaries or waveforms,
+on the same right-hand side, breakpoints, error norm and leaflet stops as Tsit5 (the stops'
+events located by redoing a step rather than on a continuous extension, which RKC lacks).
 
 Why: during ejection the Jacobian's largest eigenvalue is real and reaches -1.3e5 1/s (a
 ventricle and its sinus nearly short-circuited through the open valve), and Tsit5's steps sit
@@ -21,6 +22,10 @@ from numba import njit
 
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants
+from popsim.kernels.events import (
+    IMPACT_CLOSED, IMPACT_OPEN, NO_EVENT, RELEASE_HYSTERESIS, RELEASE_OPEN, apply_event,
+    impact_within_tolerance, initial_holds, pending_event,
+)
 from popsim.kernels.heart import elastances
 from popsim.kernels.integrate import beat_breakpoints, start_state
 from popsim.kernels.jit import hot_kernel
@@ -35,6 +40,8 @@ POWER_ITERATIONS = 50
 POWER_TOLERANCE = 0.01
 ERROR_ORDER = 2  # the estimate is O(h^3): controller exponent 1/3
 INITIAL_STEP = 1e-5  # s
+MAX_EVENT_REDOS = 8  # redos of one step to end at a leaflet event, then applied at its end
+EVENT_OVERSHOOT = 1e-4  # a redone step ends this fraction past the interpolated crossing
 
 
 @njit(cache=True, inline="always")
@@ -53,7 +60,7 @@ def circulation_norm(v, n):
 
 
 @hot_kernel
-def spectral_radius(t, y, f0, v, fv, aux, p, c, held, cache, n, counters):
+def spectral_radius(t, y, f0, v, fv, aux, p, c, held, valve_model, cache, n, counters):
     """The largest |eigenvalue| of df/dy at (t, y) by the nonlinear power method (rkc.f's
     rkcrho): v <- y + (f(v) - f(y)) dy / |f(v) - f(y)|, from the direction in v (the last
     call's), until two estimates agree to POWER_TOLERANCE. v keeps the direction found."""
@@ -67,7 +74,7 @@ def spectral_radius(t, y, f0, v, fv, aux, p, c, held, cache, n, counters):
         v[j] = y[j]
     sigma = 0.0
     for iteration in range(POWER_ITERATIONS):
-        rhs(t, v, fv, aux, 0, p, c, held, L.M1, cache)
+        rhs(t, v, fv, aux, 0, p, c, held, valve_model, cache)
         counters[2] += 1
         df = 0.0
         for j in range(n):
@@ -89,7 +96,7 @@ def spectral_radius(t, y, f0, v, fv, aux, p, c, held, cache, n, counters):
 
 
 @hot_kernel
-def rkc_step(t, y, h, s, f0, p, c, held, cache, y1, y2, fs, aux, y_new, n):
+def rkc_step(t, y, h, s, f0, p, c, held, valve_model, cache, y1, y2, fs, aux, y_new, n):
     """One s-stage RKC step (s >= 2) from (t, y), f0 = f(t, y): y_new, by the three-term
     Chebyshev recursion of rkc.f's step (Y_j from Y_{j-1}, Y_{j-2}, Y_0 and f(Y_{j-1}), f0)."""
     w0 = 1.0 + DAMPING / (s * s)
@@ -119,7 +126,7 @@ def rkc_step(t, y, h, s, f0, p, c, held, cache, y1, y2, fs, aux, y_new, n):
         mu = 2.0 * w0 * b / b_prev
         nu = -b / b_prev2
         mus = mu * w1 / w0
-        rhs(t + h * th_prev, y1, fs, aux, 0, p, c, held, L.M1, cache)
+        rhs(t + h * th_prev, y1, fs, aux, 0, p, c, held, valve_model, cache)
         for j in range(n):
             y_new[j] = (mu * y1[j] + nu * y2[j] + (1.0 - mu - nu) * y[j]
                         + h * mus * (fs[0, j] - a_prev * f0[0, j]))
@@ -136,15 +143,62 @@ def rkc_step(t, y, h, s, f0, p, c, held, cache, y1, y2, fs, aux, y_new, n):
 
 
 @njit(cache=True)
-def rkc_beats(p, n_beats, rtol, atol, spectral_every, y_start, y_end, counters, stages_out):
-    """n_beats beats of valve model 1 from y_start (NaN first entry: the paper's start) with
-    RKC, the spectral radius estimated again every ``spectral_every`` accepted steps (and
-    after a rejection); y_end receives the final state, counters (steps, rejected,
-    right-hand-side evaluations, of which spectral-radius ones), stages_out the largest stage
-    count used. Returns a layout.STATUS_* code."""
-    n = L.N_CIRCULATION_STATES
+def stop_crossing_fraction(y, y_new, aux0, aux_new, c, held, rtol, atol):
+    """Stops for steps without a continuous extension: the fraction of the step at which the
+    first leaflet event it crossed happens, by linear interpolation between the step's ends
+    (1.0 where every event is an impact within the step's tolerance, or none happened).
+    An impact interpolates theta to its stop, a release dP to its hysteresis."""
+    fraction = 1.0
+    for v in range(L.N_VALVES):
+        kind = pending_event(v, y_new, aux_new[0, L.AUX_DP + v], c, held)
+        if kind == NO_EVENT:
+            continue
+        if kind == IMPACT_OPEN or kind == IMPACT_CLOSED:
+            if impact_within_tolerance(v, kind, y_new, c, rtol, atol):
+                continue
+            i = L.THETA_AO + 2 * v
+            stop = c[L.STOP_OPEN_AO + v] if kind == IMPACT_OPEN else c[L.STOP_CLOSED_AO + v]
+            start, end = y[i], y_new[i]
+        else:
+            level = -RELEASE_HYSTERESIS if kind == RELEASE_OPEN else RELEASE_HYSTERESIS
+            stop, start, end = level, aux0[0, L.AUX_DP + v], aux_new[0, L.AUX_DP + v]
+        if end != start:
+            fraction = min(fraction, max(0.0, min(1.0, (stop - start) / (end - start))))
+    return fraction
+
+
+@njit(cache=True)
+def apply_stop_events(y_new, aux_new, c, held):
+    """Apply every leaflet event pending at the step's end (events.apply_event); returns how
+    many."""
+    count = 0
+    for v in range(L.N_VALVES):
+        kind = pending_event(v, y_new, aux_new[0, L.AUX_DP + v], c, held)
+        if kind != NO_EVENT:
+            apply_event(v, kind, y_new, aux_new[0, L.AUX_DP + v], c, held)
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def rkc_beats(p, valve_model, n_beats, rtol, atol, spectral_every, y_start, y_end, counters,
+              stages_out):
+    """n_beats beats of valve model ``valve_model`` from y_start (NaN first entry: the paper's
+    start) with RKC, the spectral radius estimated again every ``spectral_every`` accepted
+    steps (and after a rejection); y_end receives the final state, counters (steps,
+    rejected, right-hand-side evaluations, of which spectral-radius ones, steps redone to end
+    at a leaflet event), stages_out the largest stage count used. Returns a layout.STATUS_*
+    code.
+
+    Leaflet stops (models with leaflets): RKC has no continuous extension to locate an event
+    on, so a step that crosses one is redone to end where the crossing interpolates to
+    (stop_crossing_fraction), up to MAX_EVENT_REDOS times, then its events are applied at its
+    end as Tsit5's are (events.apply_event); an impact within the step's tolerance is
+    projected at once, as in Tsit5."""
+    has_leaflets = L.HAS_LEAFLETS[valve_model]
+    n = L.N_STATES if has_leaflets else L.N_CIRCULATION_STATES
     c = np.empty(L.N_CONSTANTS)
-    member_constants(p, L.M1, c)
+    member_constants(p, valve_model, c)
     breakpoints = beat_breakpoints(p, c)
     min_step = 1e-14 * p[L.HEART_PERIOD]
     y = np.empty(L.N_STATES)
@@ -165,8 +219,12 @@ def rkc_beats(p, n_beats, rtol, atol, spectral_every, y_start, y_end, counters, 
     start_state(p, c, y_start, y)
     for j in range(L.N_STATES):
         y_new[j] = y[j]
-    rhs(0.0, y, f0, aux0, 0, p, c, held, L.M1, cache)
+    rhs(0.0, y, f0, aux0, 0, p, c, held, valve_model, cache)
     counters[2] += 1
+    if has_leaflets:
+        initial_holds(y, aux0, c, held)
+        rhs(0.0, y, f0, aux0, 0, p, c, held, valve_model, cache)
+        counters[2] += 1
     h = INITIAL_STEP
     rho = 0.0
     since_estimate = spectral_every
@@ -174,6 +232,7 @@ def rkc_beats(p, n_beats, rtol, atol, spectral_every, y_start, y_end, counters, 
         t = 0.0
         bp = 0
         rejected_last = False
+        redos = 0
         while bp < breakpoints.shape[0]:
             t_break = breakpoints[bp]
             h_try = h
@@ -183,7 +242,8 @@ def rkc_beats(p, n_beats, rtol, atol, spectral_every, y_start, y_end, counters, 
                 lands = True
             if since_estimate >= spectral_every:
                 before = counters[2]
-                rho = spectral_radius(t, y, f0, v, fs, aux, p, c, held, cache, n, counters)
+                rho = spectral_radius(t, y, f0, v, fs, aux, p, c, held, valve_model, cache, n,
+                                      counters)
                 counters[3] += counters[2] - before
                 since_estimate = 0
             s = stage_count(h_try, rho)
@@ -192,10 +252,11 @@ def rkc_beats(p, n_beats, rtol, atol, spectral_every, y_start, y_end, counters, 
                 h_try = 0.8 * STABILITY_PER_STAGE2 * s * s / rho
                 lands = False
             stages_out[0] = max(stages_out[0], s)
-            rkc_step(t, y, h_try, s, f0, p, c, held, cache, y1, y2, fs, aux, y_new, n)
+            rkc_step(t, y, h_try, s, f0, p, c, held, valve_model, cache, y1, y2, fs, aux,
+                     y_new, n)
             counters[2] += s - 1
             t_new = t_break if lands else t + h_try
-            rhs(t_new, y_new, f_new, aux_new, 0, p, c, held, L.M1, cache)
+            rhs(t_new, y_new, f_new, aux_new, 0, p, c, held, valve_model, cache)
             counters[2] += 1
             # rkc.f's estimate of the local error: (4/5)(y - y_new) + (2/5) h (f0 + f_new)
             for j in range(n):
@@ -215,6 +276,20 @@ def rkc_beats(p, n_beats, rtol, atol, spectral_every, y_start, y_end, counters, 
                         y_end[j] = y[j]
                     return L.STATUS_STEP_UNDERFLOW
                 continue
+            if has_leaflets:
+                fraction = stop_crossing_fraction(y, y_new, aux0, aux_new, c, held, rtol, atol)
+                if fraction < 1.0 - 1e-9 and redos < MAX_EVENT_REDOS \
+                        and fraction * h_try > min_step:
+                    # redo the step to end just past the interpolated crossing
+                    redos += 1
+                    counters[4] += 1
+                    h = min(h_try, fraction * h_try * (1.0 + EVENT_OVERSHOOT))
+                    continue
+                if apply_stop_events(y_new, aux_new, c, held) > 0:
+                    rhs(t_new, y_new, f_new, aux_new, 0, p, c, held, valve_model, cache)
+                    counters[2] += 1
+                    since_estimate = spectral_every
+            redos = 0
             h = h_try * step_factor(norm, ERROR_ORDER, rejected_last)
             rejected_last = False
             counters[0] += 1

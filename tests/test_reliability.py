@@ -3,8 +3,12 @@ partial run is named, impossible states fail their member, and no input gives a 
 
 import json
 import os
+import signal
 import socket
 import stat
+import subprocess
+import sys
+import time
 import warnings
 
 import numpy as np
@@ -553,3 +557,58 @@ def test_every_writing_command_refuses_a_held_output(tmp_path, small_severe_coho
         line = refused(tmp_path, *args)
     assert "free of other writers" in line and f"pid {os.getpid()}" in line
     assert not held.exists()
+
+
+# ------------------------------------------------ interrupts (issue 27, row 1)
+INTERRUPTED_RUN = """
+import sys
+import popsim
+from popsim.cli import main
+popsim.simulate(case=2, beats=2)  # the kernels compiled or loaded before the clock starts
+print("ready", flush=True)
+main(sys.argv[1:])
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_a_long_kernel_call_at_once_with_130(tmp_path, signum):
+    # 10,000 beats: half a minute in one kernel call, so only an interrupt that does not wait
+    # for the call to return ends it within seconds
+    proc = subprocess.Popen([sys.executable, "-c", INTERRUPTED_RUN, "simulate", "--case", "2",
+                             "--beats", "10000"], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(1.0)
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 5.0
+    assert err.strip().splitlines() == ["popsim: error: interrupted"]
+    assert os.listdir(tmp_path) == []
+
+
+def test_every_command_reports_an_interrupt_with_130(tmp_path, monkeypatch):
+    # typer hands a KeyboardInterrupt back as the exit code 130 instead of raising it
+    import popsim.simulation
+
+    def interrupted(**_):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(popsim.simulation, "simulate", interrupted)
+    code, _, err = run_cli(["simulate", "--case", "2"], cwd=tmp_path)
+    assert code == 130 and err.strip() == "popsim: error: interrupted"
+
+
+def test_a_kernel_call_off_the_main_thread_runs_there(monkeypatch):
+    import threading
+
+    from popsim.engine import call_interruptibly
+    seen = []
+    worker = threading.Thread(target=lambda: seen.append(
+        call_interruptibly(lambda: threading.current_thread().name)))
+    worker.start()
+    worker.join()
+    assert seen == [worker.name]
+    assert call_interruptibly(lambda a, b: a + b, 2, 3) == 5
+    with pytest.raises(ZeroDivisionError):
+        call_interruptibly(lambda: 1 / 0)
