@@ -171,13 +171,13 @@ def _unregister(client) -> None:
 def prepare_dask_run(request: CohortRequest, out: Path, resume: bool) -> Members:
     """popsim.runner.prepare_run for a dataset directory: every refusal before a cluster is
     started or contacted, and before anything is created."""
-    from popsim.outputs import check_output_path, check_parquet_target
+    from popsim.outputs import RUN_SIBLINGS, check_output_path, check_parquet_target
     from popsim.runner import prepare_run
     out = Path(out)
     if out.is_file():  # a dataset replaces a file only where that file is popsim's Parquet
-        check_parquet_target(out)
+        check_parquet_target(out, beside=RUN_SIBLINGS)
     else:
-        check_output_path(out, "out", (".parquet",), directory=True)
+        check_output_path(out, "out", (".parquet",), directory=True, beside=RUN_SIBLINGS)
     check_replaceable(out)  # the partial run in OUT.parts/: prepare_run, as for a local run
     return prepare_run(request, out, resume, DatasetStore)
 

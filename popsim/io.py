@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import popsim
+from popsim.outputs import name_max
 from popsim.simulation import WAVEFORM_UNITS
 
 
@@ -92,6 +93,20 @@ def current_umask() -> int:
     return mask
 
 
+TEMPORARY_SUFFIX = ".partial"
+TEMPORARY_EXTRA = len("..") + 8 + len(TEMPORARY_SUFFIX)  # mkstemp's dots, 8 random, suffix
+
+
+def _name_that_fits(path: Path) -> str:
+    """path's name, cut so that its temporary name (``.NAME.XXXXXXXX.partial``) is no longer
+    than the file system takes: a name that fits as it is gets a temporary name that fits."""
+    room = name_max(path.parent) - TEMPORARY_EXTRA
+    name = path.name
+    while len(os.fsencode(name)) > room:
+        name = name[:-1]  # by characters, so that a multibyte one is never split
+    return name
+
+
 @contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to, renamed into place when the block ends
@@ -99,7 +114,8 @@ def atomic_path(path: Path) -> Iterator[Path]:
     complete."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{_name_that_fits(path)}.", suffix=TEMPORARY_SUFFIX,
+                               dir=path.parent)
     os.close(fd)
     os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp's 0600 would outlive the rename
     try:

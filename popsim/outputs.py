@@ -31,13 +31,54 @@ def nearest_existing(path: Path) -> Path:
     return path
 
 
+PARTS_SUFFIX = ".parts"
+RUN_SIBLINGS = (PARTS_SUFFIX, LOCK_SUFFIX)  # what a cohort run writes beside OUT
+DEFAULT_NAME_MAX = 255  # bytes, where the file system does not say
+
+
+def check_arrow_name(path: Path, field: str) -> Path:
+    """Refuse a path that Arrow cannot be given. Arrow takes paths as UTF-8 text; a name that
+    is not ASCII reaches Python as undecodable bytes where the locale's encoding is ASCII
+    (LC_ALL=C without UTF-8 mode), and such a path has no UTF-8 spelling."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(field, "a path this process can spell in UTF-8 (its locale's "
+                         "encoding is ASCII, so names outside ASCII are not; run under a "
+                         "UTF-8 locale, LC_ALL=C.UTF-8, or with PYTHONUTF8=1)",
+                         os.fsencode(path).decode("utf-8", "replace")) from None
+    return path
+
+
+def name_max(folder: Path) -> int:
+    """The longest file name in bytes that the file system of ``folder`` takes."""
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        return DEFAULT_NAME_MAX
+
+
+def check_name_length(path: Path, field: str, folder: Path, beside: tuple[str, ...]) -> None:
+    """Refuse a file name that leaves no room for the names popsim writes beside it (NAME
+    plus each suffix in ``beside``); its temporary names are shortened to fit
+    (popsim.io.atomic_path)."""
+    longest = name_max(folder) - max(len(suffix) for suffix in beside)
+    if len(os.fsencode(path.name)) > longest:
+        raise InputError(field, f"a file name of at most {longest} bytes (popsim writes "
+                         f"{' and '.join('NAME' + s for s in beside)} beside it, and "
+                         f"this file system takes names of at most {name_max(folder)} bytes)",
+                         f"{len(os.fsencode(path.name))} bytes")
+
+
 def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None = None,
-                      directory: bool = False) -> Path:
-    """Refuse ``path`` now if writing it later would fail or destroy something: the wrong
-    suffix, a directory where a file goes (or a file where a directory goes), a parent that is
-    not a directory, a place this process may not write, an output another live popsim
-    process is writing (its lock). Creates nothing."""
-    path = Path(path)
+                      directory: bool = False, beside: tuple[str, ...] = (LOCK_SUFFIX,)) -> Path:
+    """Refuse ``path`` now if writing it later would fail or destroy something: a name Arrow
+    cannot be given or too long for the names written beside it, the wrong suffix, a
+    directory where a file goes (or a file where a directory goes), a parent that is not a
+    directory, a place this process may not write, an output another live popsim process is
+    writing (its lock). ``beside``: the suffixes of what is written beside it (NAME.lock;
+    RUN_SIBLINGS for a cohort run). Creates nothing."""
+    path = check_arrow_name(Path(path), field)
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise InputError(field, "a path ending in " + " or ".join(suffixes), str(path))
     if path.exists():
@@ -56,6 +97,7 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
     if not os.access(folder, os.W_OK | os.X_OK):
         raise InputError(field, f"a path in a directory this user may write ({folder} is not "
                          "writable)", str(path))
+    check_name_length(path, field, folder, beside)
     if not directory:
         check_unlocked(path)
     return path
@@ -75,10 +117,11 @@ def check_not_an_input(path: Path, inputs, field: str = "out") -> Path:
     return Path(path)
 
 
-def check_parquet_target(path: Path, field: str = "out") -> Path:
+def check_parquet_target(path: Path, field: str = "out",
+                         beside: tuple[str, ...] = (LOCK_SUFFIX,)) -> Path:
     """A Parquet output: check_output_path, and an existing file must itself be Parquet (popsim
     replaces its own results, never another kind of file)."""
-    check_output_path(path, field, (".parquet",))
+    check_output_path(path, field, (".parquet",), beside=beside)
     if path.is_file() and path.stat().st_size > 0:
         with open(path, "rb") as handle:
             if handle.read(4) != PARQUET_MAGIC:

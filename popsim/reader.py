@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 
 from popsim.columns import categorical_columns, column_units
 from popsim.errors import InputError, PopsimWarning
+from popsim.outputs import check_arrow_name
 
 METADATA_PREFIX = b"popsim."
 JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
@@ -22,7 +23,7 @@ JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
 def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
     """The Arrow table of a popsim file or dataset directory; an InputError naming ``field``
     for a missing or unreadable one."""
-    path = Path(path)
+    path = check_arrow_name(Path(path), field)
     if not path.exists():
         raise InputError(field, "an existing popsim results file", str(path))
     try:

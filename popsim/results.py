@@ -33,7 +33,8 @@ from popsim.columns import (
 from popsim.echo import ECHO_COLUMNS, echo_measures
 from popsim.engine import status_detail, status_name
 from popsim.errors import InputError, PopsimWarning
-from popsim.io import provenance, write_table_atomically
+from popsim.outputs import PARTS_SUFFIX
+from popsim.io import atomic_path, provenance, write_table_atomically
 from popsim.model import CASES, base_area_cm2
 from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES
 from popsim.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
@@ -137,7 +138,7 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
 
 
 def parts_directory(out: Path) -> Path:
-    return Path(out).with_name(Path(out).name + ".parts")
+    return Path(out).with_name(Path(out).name + PARTS_SUFFIX)
 
 
 class ChunkStore:
@@ -262,12 +263,10 @@ class ChunkStore:
         first = pq.read_table(self.path(0))
         schema = first.schema.with_metadata({k.encode(): v.encode()
                                              for k, v in metadata.items()})
-        tmp = self.out.with_name(f".{self.out.name}.partial")
-        with pq.ParquetWriter(tmp, schema) as writer:
+        with atomic_path(self.out) as tmp, pq.ParquetWriter(tmp, schema) as writer:
             for i in range(n_chunks):
                 table = first if i == 0 else pq.read_table(self.path(i))
                 writer.write_table(table.cast(schema), row_group_size=max(table.num_rows, 1))
-        tmp.replace(self.out)
         shutil.rmtree(self.dir)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 from popsim.virtual_cohort import (
     CohortRequest, Members, run_chunks, sample_members, start_members,
 )
-from popsim.outputs import OutputLock, check_parquet_target, check_unlocked
+from popsim.outputs import RUN_SIBLINGS, OutputLock, check_parquet_target, check_unlocked
 from popsim.progress import Progress
 from popsim.results import ChunkStore, chunk_table, output_metadata
 
@@ -25,7 +25,7 @@ def prepare_run(request: CohortRequest, out: Path, resume: bool,
     started later). Raises InputError; returns the sampled members."""
     out = Path(out)
     if store.layout == "file":
-        check_parquet_target(out)
+        check_parquet_target(out, beside=RUN_SIBLINGS)
     check_unlocked(out)
     store.check(out, request, resume)
     return sample_members(request)

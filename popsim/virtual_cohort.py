@@ -253,11 +253,20 @@ def set_activation_timing(params: np.ndarray, timing: ActivationTiming, male: np
     sex by the definition's timing law (cohorts/timing.py), unless --set fixes them."""
     period = params[PARAMETER_INDEX["heart_period"], columns]
     t1, t2 = timing.fractions(period, male, spread)
-    late = t2 >= 1.0
-    if late.any():
-        rate = 60.0 / period[late].min()
-        raise InputError("timing", "a law that ends contraction within the beat for every "
-                         f"member (at {rate:.0f} beats/min T2 is {t2[late].max():.2f} T)")
+    outside = ((t1 <= 0.0) & ("t1_fraction" not in sets)) | ((t2 >= 1.0)
+                                                              & ("t2_fraction" not in sets))
+    if outside.any():
+        # the law fails at the fastest rates: the member with the shortest period is named
+        worst = np.flatnonzero(outside)[np.argmin(period[outside])]
+        at = (f"at {60.0 / period[worst]:.0f} beats/min (heart_period {period[worst]:g} s) it "
+              f"gives T1 = {t1[worst]:.2f} T and T2 = {t2[worst]:.2f} T")
+        if "heart_period" in sets:
+            raise InputError("heart_period", "a period at which the cohort definition's timing "
+                             "law puts the contraction inside the beat (0 < T1 < T2 < T); "
+                             f"{at}; --set t1_fraction and t2_fraction as well to fix the "
+                             "timing by hand", float(period[worst]))
+        raise InputError("timing", "a law that puts the contraction inside the beat "
+                         f"(0 < T1 < T2 < T) for every member; {at}")
     for name, values in (("t1_fraction", t1), ("t2_fraction", t2)):
         if name not in sets:
             params[PARAMETER_INDEX[name], columns] = values

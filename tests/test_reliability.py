@@ -399,12 +399,21 @@ def test_calibrating_a_calibrated_table_replaces_its_weights(tmp_path, small_sev
 
 def test_messages_name_the_option_the_user_gave(tmp_path):
     """A COUNT of 0 states COUNT's range; sensitivity's --area is named --area, not the
-    sweep's --areas (issue 27, row 17)."""
+    sweep's --areas; a --set heart_period the timing law cannot time names heart_period
+    (issue 27, row 17)."""
     line = refused(tmp_path, "sweep", "--areas", "0.6:1.0:0", "--n", "4")
     assert "COUNT an integer in [1, " in line
     code, out, err = run_cli(["sensitivity", "--area", "4.9", "--samples", "2"], cwd=tmp_path)
     assert code == 2
     assert err.strip().splitlines()[-1].startswith("popsim: error: --area must be at most")
+    # a heart period the timing law cannot time is blamed, not the fraction the law gives
+    line = refused(tmp_path, "cohort", "--n", "4", "--set", "heart_period=0.25")
+    assert line.startswith("popsim: error: heart_period must be a period at which") \
+        and "240 beats/min" in line and "(got 0.25)" in line
+    code, _, err = run_cli(["cohort", "--n", "4", "--quiet", "--set", "heart_period=0.25",
+                            "--set", "t1_fraction=0.3", "--set", "t2_fraction=0.45"],
+                           cwd=tmp_path)
+    assert code == 0, err  # with the fractions fixed by hand the law is not used
 
 
 def _with_metadata(source, target, change):
@@ -480,6 +489,33 @@ def test_an_ascii_terminal_gets_escapes_not_a_crash(tmp_path, small_severe_cohor
                             timeout=600)
     assert result.returncode == 0, result.stderr.decode(errors="replace")
     assert result.stdout.isascii() and b"\\xb1" in result.stdout
+    # a name outside ASCII: refused up front in one printable line, nothing created
+    before = sorted(os.listdir(tmp_path))
+    result = subprocess.run([sys.executable, "-m", "popsim", "cohort", "--n", "2", "--out",
+                             os.fsdecode("\u00fc.parquet".encode())], cwd=tmp_path, env=env,
+                            capture_output=True, timeout=600)
+    lines = result.stderr.decode("ascii").strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1, lines
+    assert "--out must be a path this process can spell in UTF-8" in lines[0]
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_long_file_names_work_up_to_the_limit_and_are_refused_past_it(tmp_path,
+                                                                       small_severe_cohort):
+    """The temporary name is cut to fit, so any name that leaves room for NAME.lock (and a
+    cohort's NAME.parts) is written; a longer one is refused up front, naming the limit
+    (issue 27, row 11)."""
+    from popsim.outputs import name_max
+    limit = name_max(tmp_path)
+    longest = "E" * (limit - len(".lock") - len(".csv")) + ".csv"
+    code, _, err = run_cli(["export", small_severe_cohort, "--out", longest], cwd=tmp_path)
+    assert code == 0, err
+    assert sorted(os.listdir(tmp_path)) == [longest]
+    line = refused(tmp_path, "export", small_severe_cohort, "--out", "E" + longest)
+    assert f"a file name of at most {limit - len('.lock')} bytes" in line
+    line = refused(tmp_path, "cohort", "--n", "2", "--out",
+                   "E" * (limit - len(".parts") - len(".parquet") + 1) + ".parquet")
+    assert f"a file name of at most {limit - len('.parts')} bytes" in line
 
 
 def test_a_parameter_fixed_by_set_is_not_varied_by_sensitivity(tmp_path):
