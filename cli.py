@@ -1053,6 +1053,28 @@ def _printable_streams() -> None:
                 pass
 
 
+def _matplotlib_config_quietly() -> None:
+    """Where matplotlib's configuration folder cannot be created (an unwritable or missing
+    home), point MPLCONFIGDIR at a temporary folder, as matplotlib would itself, so that its
+    two warning lines about it do not precede popsim's output."""
+    if os.environ.get("MPLCONFIGDIR"):
+        return
+    try:
+        base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+        folder = Path(os.path.abspath(Path(base) / "matplotlib"))
+        while not folder.exists() and folder != folder.parent:  # what matplotlib would create
+            folder = folder.parent
+        if folder.is_dir() and os.access(folder, os.W_OK | os.X_OK):
+            return
+    except (OSError, RuntimeError):  # RuntimeError: no home directory at all
+        pass
+    import atexit
+    import shutil
+    import tempfile
+    os.environ["MPLCONFIGDIR"] = tempfile.mkdtemp(prefix="popsim-matplotlib-")
+    atexit.register(shutil.rmtree, os.environ["MPLCONFIGDIR"], ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: bad input ends in one line and exit code 2, a run that cannot give
     its result in one line and exit code 1, Ctrl-C in exit code 130; --debug (or POPSIM_DEBUG=1)
@@ -1060,6 +1082,7 @@ def main(argv: list[str] | None = None) -> None:
     from popsim.errors import InputError, RunFailed
 
     _printable_streams()
+    _matplotlib_config_quietly()
     global _debug
     _debug = os.environ.get(DEBUG_VARIABLE, "0") not in ("", "0")
     command = typer.main.get_command(app)

@@ -17,7 +17,7 @@ import time
 import warnings
 from pathlib import Path
 
-from popsim.errors import InputError, PopsimWarning
+from popsim.errors import InputError, PopsimWarning, RunFailed
 
 PARQUET_MAGIC = b"PAR1"
 LOCK_SUFFIX = ".lock"
@@ -187,6 +187,13 @@ class OutputLock:
         self._held = False
 
     def __enter__(self) -> "OutputLock":
+        try:
+            return self._take()
+        except OSError as err:  # a place access() allows that still takes no file (/proc)
+            raise RunFailed(f"cannot write {self.out}: creating its lock {self.path.name} "
+                            f"failed ({err.strerror or type(err).__name__})") from None
+
+    def _take(self) -> "OutputLock":
         self.path.parent.mkdir(parents=True, exist_ok=True)
         record = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
                              "started": time.strftime("%Y-%m-%d %H:%M:%S"),

@@ -648,3 +648,21 @@ def test_a_kernel_call_off_the_main_thread_runs_there(monkeypatch):
     assert call_interruptibly(lambda a, b: a + b, 2, 3) == 5
     with pytest.raises(ZeroDivisionError):
         call_interruptibly(lambda: 1 / 0)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc, a folder that takes no file")
+def test_an_unwritable_home_adds_no_lines_before_the_error(tmp_path, small_severe_cohort):
+    """A home where matplotlib cannot make its folder, and an --out where no file can be
+    created: popsim's one line and nothing else (issue 27, row 18)."""
+    (tmp_path / "home").write_text("a file where a folder should be")
+    env = dict(os.environ, HOME=str(tmp_path / "home" / "sub"))
+    for name in ("MPLCONFIGDIR", "XDG_CONFIG_HOME"):
+        env.pop(name, None)
+    result = subprocess.run([sys.executable, "-m", "popsim", "plot", "distributions",
+                             str(small_severe_cohort), "--out", "/proc/popsim-test.png"],
+                            cwd=tmp_path, env=env, capture_output=True, text=True,
+                            timeout=600)
+    lines = result.stderr.strip().splitlines()
+    # exit 2 where access() refuses /proc up front (not root), 1 where only creating fails
+    assert result.returncode in (1, 2) and len(lines) == 1, lines
+    assert lines[0].startswith("popsim: error: ") and "/proc" in lines[0]
