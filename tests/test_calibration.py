@@ -198,10 +198,31 @@ sd = 3.0
 
 def test_a_patient_file_is_checked():
     assert parse_patient(PATIENT).measurements[0].value == 70.0
+    assert parse_patient(PATIENT + 'unit = "1/min"\n').measurements[0].value == 70.0
+    gradient = "[measurements.mean_gradient_mmhg]\nvalue = 40.0\nsd = 4.0\n"
     for edit, field in ((("male", "man"), "patient.sex"),
                         (("sd = 3.0", "sd = 0"), "measurements.heart_rate_bpm.sd"),
+                        (("sd = 3.0", "sd = 1e-300"), "measurements.heart_rate_bpm.sd"),
                         (("heart_rate_bpm]", "pulse]"), "measurements.pulse"),
-                        (("height_cm = 175.0", "height_cm = 17500.0"), "patient.height_cm")):
+                        (("height_cm = 175.0", "height_cm = 17500.0"), "patient.height_cm"),
+                        # issue 27, row 9: ranges, units, unknown tables and keys
+                        (("value = 70.0", "value = 0.0"), "measurements.heart_rate_bpm.value"),
+                        (("value = 70.0", "value = -70.0"), "measurements.heart_rate_bpm.value"),
+                        (("sd = 3.0", 'sd = 3.0\nunit = "bpm"'),
+                         "measurements.heart_rate_bpm.unit"),
+                        (("sd = 3.0", "sd = 3.0\nnote = 1"), "measurements.heart_rate_bpm.note"),
+                        (("weight_kg = 80.0", "weight_kg = 80.0\nage = 70"), "patient.age"),
+                        (("[measurements.heart_rate_bpm]", "[measurement.heart_rate_bpm]"),
+                         "measurement"),
+                        (("sd = 3.0", "sd = 3.0\n" + gradient.replace("40.0", "500.0")),
+                         "measurements.mean_gradient_mmhg.value"),
+                        (("sd = 3.0", "sd = 3.0\n" + gradient + 'unit = "m/s"'),
+                         "measurements.mean_gradient_mmhg.unit"),
+                        (("sd = 3.0", "sd = 3.0\n[measurements.lv_ejection_fraction_percent]\n"
+                          "value = 150.0\nsd = 5.0"),
+                         "measurements.lv_ejection_fraction_percent.value"),
+                        (("sd = 3.0", "sd = 3.0\n[measurements.valve_area_cm2]\n"
+                          "value = 9.0\nsd = 0.1"), "measurements.valve_area_cm2.value")):
         with pytest.raises(InputError) as error:
             parse_patient(PATIENT.replace(*edit))
         assert error.value.field == field
@@ -256,3 +277,26 @@ def popsim_spec(name):
     import popsim.cohorts
     from pathlib import Path
     return Path(popsim.cohorts.__file__).parent / name
+
+
+def test_a_chain_that_never_moves_is_a_failure_not_a_posterior():
+    """A likelihood no proposal can improve on (the walkers' starts the only points of finite
+    density, as with an sd of 1e-300): RunFailed, not the starts written as a posterior
+    (issue 27, row 9)."""
+    from types import SimpleNamespace
+
+    from popsim.errors import RunFailed
+    starts = {}
+
+    def prior_draws(n, rng):
+        draws = rng.normal(size=(n, 2))
+        starts.update({tuple(row): True for row in draws})
+        return draws
+
+    def log_posterior(theta):
+        return np.array([0.0 if tuple(row) in starts else -np.inf for row in theta])
+    model = SimpleNamespace(names=["a", "b"], prior_draws=prior_draws, scale=np.ones(2),
+                            log_posterior=log_posterior, evaluations=0,
+                            patient=SimpleNamespace(measurements=()))
+    with pytest.raises(RunFailed, match="the chain did not move"):
+        sample_posterior(model, walkers=4, steps=20, seed=0)

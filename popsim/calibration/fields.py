@@ -40,3 +40,18 @@ def text(table: dict, key: str, where: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise InputError(f"{where}.{key}", "a non-empty text (every number needs its source)")
     return value
+
+
+def known_keys(entry: dict, where: str, keys: tuple[str, ...]) -> None:
+    """Refuse a key of ``entry`` that is not one of ``keys`` (a typo would be dropped)."""
+    for key in entry:
+        if key not in keys:
+            raise InputError(f"{where}.{key}", "one of " + ", ".join(keys), key)
+
+
+def known_tables(data: dict, tables: dict[str, str]) -> None:
+    """Refuse a top-level table of a file that is not one of ``tables`` ({name: how it is
+    written}), naming them all."""
+    for key in data:
+        if key not in tables:
+            raise InputError(key, "one of the tables " + ", ".join(tables.values()), key)

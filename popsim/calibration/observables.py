@@ -18,6 +18,9 @@ class Observable:
     meaning: str
     column: str              # the cohort table's column it is read from
     transform: str = "identity"  # identity, per_minute (60 / x) or percent (100 x)
+    # a range that every adult's measurement falls inside, in ``unit``: a value outside it is
+    # a typo or a wrong unit, refused before any work
+    plausible: tuple[float, float] = (-float("inf"), float("inf"))
     # False for what the model predicts from the valve (gradient, jet velocity) and for the
     # valve area (the grade sets it): calibrate definition fits a population's hearts,
     # vessels and bodies to the others and judges the model by these
@@ -34,32 +37,54 @@ class Observable:
 
 OBSERVABLES: tuple[Observable, ...] = (
     Observable("heart_rate_bpm", "1/min", "heart rate, 60 / heart period", "heart_period",
-               "per_minute"),
+               "per_minute", plausible=(20.0, 250.0)),
     Observable("systolic_pressure_mmhg", "mmHg", "systolic arterial pressure (the model's "
                "systemic arterial pressure P_SAT at its maximum; a cuff reads the brachial "
-               "artery)", "systemic_arterial_systolic_mmhg"),
+               "artery)", "systemic_arterial_systolic_mmhg",
+               plausible=(40.0, 300.0)),
     Observable("diastolic_pressure_mmhg", "mmHg", "diastolic arterial pressure (P_SAT at its "
-               "minimum)", "systemic_arterial_diastolic_mmhg"),
+               "minimum)", "systemic_arterial_diastolic_mmhg",
+               plausible=(10.0, 200.0)),
     Observable("stroke_volume_ml", "mL", "forward stroke volume, as Doppler measures it in the "
-               "outflow tract", "ao_forward_volume_ml"),
+               "outflow tract", "ao_forward_volume_ml",
+               plausible=(5.0, 250.0)),
     Observable("stroke_volume_index_ml_m2", "mL/m2", "forward stroke volume / body surface "
-               "area", "stroke_volume_index_ml_m2"),
+               "area", "stroke_volume_index_ml_m2",
+               plausible=(3.0, 150.0)),
     Observable("cardiac_output_l_min", "L/min", "net stroke volume times heart rate",
-               "cardiac_output_l_min"),
+               "cardiac_output_l_min",
+               plausible=(0.5, 20.0)),
     Observable("lv_ejection_fraction_percent", "%", "LV ejection fraction, (EDV - ESV) / EDV",
-               "lv_ejection_fraction", "percent"),
+               "lv_ejection_fraction", "percent", plausible=(5.0, 95.0)),
     Observable("mean_gradient_mmhg", "mmHg", "Doppler mean transvalvular gradient, mean of "
-               "4 v^2 over ejection", "doppler_mean_gradient_mmhg", fits_definition=False),
+               "4 v^2 over ejection", "doppler_mean_gradient_mmhg", fits_definition=False,
+               plausible=(0.0, 200.0)),
     Observable("peak_velocity_m_s", "m/s", "peak aortic jet velocity (continuous-wave Doppler)",
-               "ao_peak_velocity_m_s", fits_definition=False),
+               "ao_peak_velocity_m_s", fits_definition=False,
+               plausible=(0.0, 10.0)),
     Observable("valve_area_cm2", "cm2", "aortic valve area (the model's opening A_base A_r, "
                "which it treats as the vena contracta: an effective area)", "ao_open_area_cm2",
-               fits_definition=False),
-    Observable("bsa_m2", "m2", "body surface area (Mosteller)", "bsa_m2"),
-    Observable("height_cm", "cm", "body height", "height_cm"),
-    Observable("weight_kg", "kg", "body weight", "weight_kg"),
+               fits_definition=False, plausible=(0.1, 6.0)),
+    Observable("bsa_m2", "m2", "body surface area (Mosteller)", "bsa_m2", plausible=(0.5, 3.5)),
+    Observable("height_cm", "cm", "body height", "height_cm", plausible=(100.0, 230.0)),
+    Observable("weight_kg", "kg", "body weight", "weight_kg", plausible=(25.0, 250.0)),
 )
 OBSERVABLE_INDEX = {o.name: o for o in OBSERVABLES}
+# a measurement's or a target's sd at least this share of its value's magnitude: finer than
+# any clinical instrument or population, and a likelihood that no chain could move in
+MIN_RELATIVE_SD = 1e-3
+
+
+def check_plausible(name: str, value: float, field: str) -> float:
+    """``value`` of observable ``name`` inside its plausible range, or an InputError naming
+    ``field``, the range and the unit."""
+    known = OBSERVABLE_INDEX[name]
+    low, high = known.plausible
+    if not low <= value <= high:
+        raise InputError(field, f"in [{low:g}, {high:g}] {known.unit} (a measurement of "
+                         f"{known.meaning.split(' (')[0]}; outside it, a typo or another unit)",
+                         value)
+    return value
 
 
 def observable(name: str, field: str = "observable") -> Observable:

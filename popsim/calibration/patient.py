@@ -20,6 +20,7 @@ The patient TOML:
     [measurements.heart_rate_bpm]     # an observable; value and its measurement sd
     value = 72.0
     sd = 3.0
+    unit = "1/min"            # optional; where given, the observable's unit
 """
 
 from __future__ import annotations
@@ -31,8 +32,10 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from popsim.calibration.fields import number, parse_toml, read_text
-from popsim.calibration.observables import OBSERVABLE_INDEX, observable
+from popsim.calibration.fields import known_keys, known_tables, number, parse_toml, read_text
+from popsim.calibration.observables import (
+    MIN_RELATIVE_SD, OBSERVABLE_INDEX, check_plausible, observable,
+)
 from popsim.cohorts.copula import (
     cholesky_factor, copula_uniforms, log_copula_density, log_scale, normal_quantile,
     truncated_cdf, truncated_quantile,
@@ -41,7 +44,7 @@ from popsim.cohorts.sampler import draw_distribution, parameter_values
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, load_spec
 from popsim.echo import echo_measures
 from popsim.engine import run_cohort
-from popsim.errors import InputError
+from popsim.errors import InputError, RunFailed
 from popsim.io import with_metadata
 from popsim.kernels import layout
 from popsim.model import base_area_cm2
@@ -60,6 +63,9 @@ BODY = ("height_cm", "weight_kg")
 # A parameter is identified where the data shrink its prior standard deviation by at least
 # this share.
 IDENTIFIED_SHRINKAGE = 0.3
+# Below this mean acceptance the walkers have barely left their starts: no posterior. A
+# well-mixed affine-invariant ensemble accepts 0.2-0.5 (Foreman-Mackey et al. 2013).
+MIN_ACCEPTANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -84,34 +90,46 @@ def read_patient(path) -> str:
     return read_text(path, "PATIENT")
 
 
+PATIENT_KEYS = ("sex", "height_cm", "weight_kg", "source")
+MEASUREMENT_KEYS = ("value", "sd", "unit", "source")
+
+
 def parse_patient(text: str) -> Patient:
-    """A patient file's text, checked; InputError names the first bad entry."""
+    """A patient file's text, checked; InputError names the first bad entry: an unknown
+    table or key, a measurement outside its observable's plausible range or in another
+    unit, an sd finer than MIN_RELATIVE_SD of the value."""
     data = parse_toml(text, "patient")
+    known_tables(data, {"patient": "[patient]", "measurements": "[measurements.OBSERVABLE]"})
     about = data.get("patient")
     if not isinstance(about, dict):
         raise InputError("[patient]", "a table with sex, height_cm and weight_kg")
+    known_keys(about, "patient", PATIENT_KEYS)
     if about.get("sex") not in ("female", "male"):
         raise InputError("patient.sex", "female or male", about.get("sex"))
-    height = number(about, "height_cm", "patient", positive=True)
-    weight = number(about, "weight_kg", "patient", positive=True)
-    if not 100 <= height <= 230:
-        raise InputError("patient.height_cm", "in [100, 230] cm", height)
-    if not 25 <= weight <= 250:
-        raise InputError("patient.weight_kg", "in [25, 250] kg", weight)
+    height, weight = (check_plausible(key, number(about, key, "patient"), f"patient.{key}")
+                      for key in BODY)
     entries = data.get("measurements")
     if not isinstance(entries, dict) or not entries:
         raise InputError("[measurements]", "at least one [measurements.OBSERVABLE] table")
     measurements = []
     for name, entry in entries.items():
         where = f"measurements.{name}"
-        observable(name, where)
+        known = observable(name, where)
         if name in BODY:
             raise InputError(where, "a haemodynamic observable (body size goes in [patient])",
                              name)
         if not isinstance(entry, dict):
             raise InputError(where, "a table with value and sd")
-        measurements.append(Measurement(name, number(entry, "value", where),
-                                        number(entry, "sd", where, positive=True)))
+        known_keys(entry, where, MEASUREMENT_KEYS)
+        if "unit" in entry and entry["unit"] != known.unit:
+            raise InputError(f"{where}.unit", f"{known.unit!r} (the observable's unit)",
+                             entry["unit"])
+        value = check_plausible(name, number(entry, "value", where), f"{where}.value")
+        sd = number(entry, "sd", where, positive=True)
+        if sd < MIN_RELATIVE_SD * abs(value):
+            raise InputError(f"{where}.sd", f"at least {MIN_RELATIVE_SD:g} of the value's "
+                             "magnitude (finer than any measurement)", sd)
+        measurements.append(Measurement(name, value, sd))
     return Patient(about["sex"] == "male", height, weight, tuple(measurements),
                    str(about.get("source", "")), text)
 
@@ -332,9 +350,15 @@ def sample_posterior(model: PatientModel, walkers: int = 32, steps: int = 400,
     for _ in sampler.sample(start, iterations=steps):
         if progress is not None:
             progress(1)
+    acceptance = float(sampler.acceptance_fraction.mean())
+    if not acceptance >= MIN_ACCEPTANCE:
+        raise RunFailed(f"the chain did not move (acceptance {acceptance:.3f}, below "
+                        f"{MIN_ACCEPTANCE:g}): its walkers are still where they started, which "
+                        "is no posterior; measurement sds far below what the model can match, "
+                        "or measurements no member reaches, do this")
     chain = sampler.get_chain(discard=steps // 2, flat=True)
-    return Posterior(model.names, chain, model.scale, float(sampler.acceptance_fraction.mean()),
-                     model.evaluations, walkers, steps)
+    return Posterior(model.names, chain, model.scale, acceptance, model.evaluations, walkers,
+                     steps)
 
 
 def grade_of_area(area: np.ndarray) -> np.ndarray:

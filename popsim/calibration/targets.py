@@ -31,9 +31,9 @@ import numpy as np
 import popsim.cohorts
 from popsim.cohorts.grades import GRADES
 from popsim.cohorts.sexes import SEXES
-from popsim.calibration.fields import number, parse_toml, read_text
+from popsim.calibration.fields import known_keys, known_tables, number, parse_toml, read_text
 from popsim.calibration.fields import text as text_field
-from popsim.calibration.observables import observable
+from popsim.calibration.observables import MIN_RELATIVE_SD, observable
 from popsim.errors import InputError
 
 TARGETS_DIRECTORY = Path(popsim.cohorts.__file__).resolve().parent / "targets"
@@ -99,10 +99,8 @@ def shipped_targets() -> dict[str, Path]:
 def parse_targets(text: str) -> TargetSet:
     """A targets file's text, checked; InputError names the first bad entry."""
     data = parse_toml(text, "targets")
-    for key in data:
-        if key not in ("population", "targets", "correlations"):
-            raise InputError(key, "one of the tables [population], [targets.OBSERVABLE], "
-                             "[[correlations]]", key)
+    known_tables(data, {"population": "[population]", "targets": "[targets.OBSERVABLE]",
+                        "correlations": "[[correlations]]"})
     population = data.get("population")
     if not isinstance(population, dict):
         raise InputError("[population]", "a table with the population's name and source")
@@ -115,7 +113,7 @@ def parse_targets(text: str) -> TargetSet:
         if not isinstance(entry, dict):
             raise InputError(where, "a table with mean, sd, unit and source")
         known = observable(name, where)
-        _known_keys(entry, where, ("mean", "sd", "unit", "source"))
+        known_keys(entry, where, ("mean", "sd", "unit", "source"))
         unit = text_field(entry, "unit", where)
         if unit != known.unit:
             raise InputError(f"{where}.unit", f"{known.unit!r} (the observable's unit)", unit)
@@ -133,7 +131,7 @@ def parse_targets(text: str) -> TargetSet:
         where = f"correlations[{i}]"
         between = entry.get("between") if isinstance(entry, dict) else None
         if isinstance(entry, dict):
-            _known_keys(entry, where, ("between", "r", "source"))
+            known_keys(entry, where, ("between", "r", "source"))
         if not (isinstance(between, list) and len(between) == 2 and
                 all(isinstance(b, str) and b in entries for b in between)
                 and between[0] != between[1]):
@@ -173,13 +171,6 @@ def parse_targets(text: str) -> TargetSet:
 
 POPULATION_KEYS = ("name", "n", "source", "male_fraction", "sex", "grades")
 MAX_POPULATION = 10 ** 9
-MIN_RELATIVE_SD = 1e-3
-
-
-def _known_keys(entry: dict, where: str, keys: tuple[str, ...]) -> None:
-    for key in entry:
-        if key not in keys:
-            raise InputError(f"{where}.{key}", "one of " + ", ".join(keys), key)
 
 
 def load_targets(path: str | Path | None = None) -> TargetSet:
