@@ -154,6 +154,19 @@ def _write_table(frame, out: Path) -> None:
             write_table_atomically(table, out)
 
 
+def _default_output(source: Path, tail: str, field: str) -> Path:
+    """The default output beside an input: its name's stem plus ``tail`` (a dataset directory
+    given as "." or "run/" is named by its own name)."""
+    from popsim.errors import InputError
+    source = Path(source)
+    if not source.name:
+        source = Path(os.path.abspath(source))
+    if not source.name:
+        raise InputError(field, "a file or a dataset directory with a name (give --out)",
+                         str(source))
+    return source.with_name(source.stem + tail)
+
+
 def _check_table_target(out: Path, inputs: tuple[Path, ...] = ()) -> None:
     """A summary table's path: .parquet or .csv, writable, not someone else's file, not one of
     the command's ``inputs``."""
@@ -547,7 +560,7 @@ def analyze(
     disagree; and, for valves severe by area, the share of each flow-gradient class."""
     from popsim.analysis import describe, format_table, read_results, unweighted_groups
 
-    out = out or results.with_name(results.stem + "-summary.parquet")
+    out = out or _default_output(results, "-summary.parquet", "RESULTS")
     _check_table_target(out, (results,))
     frame = read_results(results, ["status"])
     summary = describe(frame, by)
@@ -743,7 +756,7 @@ def calibrate_population(
     from popsim.reader import read_table
     from popsim import plots
 
-    out = out or results.with_name(results.stem + "-calibrated.parquet")
+    out = out or _default_output(results, "-calibrated.parquet", "RESULTS")
     figure = figure or out.with_suffix(".png")
     check_not_an_input(out, (results,))
     check_parquet_target(out)
@@ -843,7 +856,7 @@ def calibrate_patient(
     from popsim.progress import Progress
     from popsim import plots
 
-    out = out or patient.with_name(patient.stem + "-posterior.parquet")
+    out = out or _default_output(patient, "-posterior.parquet", "PATIENT")
     figure = figure or out.with_suffix(".png")
     check_parquet_target(out)
     check_output_path(figure, "figure", tuple(plots.FORMATS))
@@ -892,7 +905,7 @@ def whatif(
     from popsim.analysis import read_results
     from popsim.calibration.whatif import Scenario, format_predictions, predict
 
-    out = out or posterior.with_name(posterior.stem + "-whatif.csv")
+    out = out or _default_output(posterior, "-whatif.csv", "POSTERIOR")
     _check_table_target(out, (posterior,))
     scenarios = [Scenario()]
     if area is not None:
@@ -953,7 +966,7 @@ def export(
     from popsim.outputs import check_output_path
     from popsim.reader import read_table
 
-    out = out or results.with_suffix(".csv")
+    out = out or _default_output(results, ".csv", "RESULTS")
     check_output_path(out, "out", (".csv",))
     table = read_table(results)
     with _writing(out):

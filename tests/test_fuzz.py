@@ -1,4 +1,5 @@
-"""Fuzzing the command line and the cohort-definition parser (hypothesis).
+"""Fuzzing the command line, the Python API and the cohort-definition, patient and targets
+parsers (hypothesis).
 
 Every outcome must be a normal run or one line on stderr with exit code 2, and a refusal leaves
 no file or directory behind. The "ci" profile (tests/conftest.py) runs a bounded, derandomised
@@ -11,6 +12,7 @@ given, its default is 10,000): the junk they are mixed with is out of range, mal
 never a large valid request.
 """
 
+import functools
 import json
 import math
 import os
@@ -22,6 +24,9 @@ from helpers import run_cli
 from hypothesis import given
 from hypothesis import strategies as st
 
+from popsim.calibration.observables import OBSERVABLE_INDEX, OBSERVABLES
+from popsim.calibration.patient import parse_patient
+from popsim.calibration.targets import parse_targets, shipped_targets
 from popsim.cohorts.grades import GRADES
 from popsim.cohorts.spec import DEFAULT_SPEC, parse_spec
 from popsim.virtual_cohort import CohortRequest, sample_members
@@ -241,9 +246,9 @@ DEFAULT_LINES = DEFAULT_SPEC.read_text().splitlines()
 
 
 @st.composite
-def mutated_default(draw) -> str:
-    """The default definition with lines dropped and values replaced."""
-    lines = list(DEFAULT_LINES)
+def mutated_default(draw, original: tuple[str, ...] = tuple(DEFAULT_LINES)) -> str:
+    """A file's lines (the default definition's) with lines dropped and values replaced."""
+    lines = list(original)
     for _ in range(draw(st.integers(1, 4))):
         index = draw(st.integers(0, len(lines) - 1))
         if draw(st.booleans()) and "=" in lines[index]:
@@ -274,6 +279,171 @@ def test_fuzz_definition_documents(text):
 @given(mutated_default())
 def test_fuzz_mutated_default_definition(text):
     check_definition(text)
+
+
+# ---------------------------------------------------------------- calibration files
+PATIENT_EXAMPLE = (Path(__file__).resolve().parents[1] / "docs" / "examples"
+                   / "acc_low_flow_case.toml")
+OBSERVABLE_NAMES = [o.name for o in OBSERVABLES]
+MEASUREMENT = st.one_of(
+    st.fixed_dictionaries({"value": st.one_of(st.floats(-10, 600), SCALAR),
+                           "sd": st.one_of(st.floats(0, 50), SCALAR)},
+                          optional={"unit": st.sampled_from(["1/min", "mmHg", "m/s", "%", "",
+                                                             "cm2", "mL"]),
+                                    "source": SCALAR, "x": SCALAR}),
+    SCALAR)
+PATIENT_DOCUMENT = st.fixed_dictionaries({}, optional={
+    "patient": st.one_of(st.fixed_dictionaries(
+        {}, optional={"sex": st.sampled_from(["female", "male", "x", ""]),
+                      "height_cm": st.one_of(st.floats(50, 250), SCALAR),
+                      "weight_kg": st.one_of(st.floats(10, 300), SCALAR),
+                      "source": SCALAR, "age": SCALAR}), SCALAR),
+    "measurements": st.one_of(st.dictionaries(
+        st.sampled_from([*OBSERVABLE_NAMES, "pulse"]), MEASUREMENT, max_size=4), SCALAR),
+    "measurement": st.dictionaries(st.sampled_from(OBSERVABLE_NAMES), MEASUREMENT,
+                                   max_size=1),
+})
+
+
+def check_patient_file(text: str) -> None:
+    """A patient file parses with every measurement plausible, or is refused in one line."""
+    try:
+        patient = parse_patient(text)
+    except InputError as err:
+        assert str(err).strip() and "\n" not in str(err)
+        return
+    for m in patient.measurements:
+        low, high = OBSERVABLE_INDEX[m.observable].plausible
+        assert low <= m.value <= high and m.sd > 0
+
+
+@given(PATIENT_DOCUMENT.map(toml_document))
+def test_fuzz_patient_files(text):
+    check_patient_file(text)
+
+
+@given(mutated_default(tuple(PATIENT_EXAMPLE.read_text().splitlines())))
+def test_fuzz_mutated_patient_example(text):
+    check_patient_file(text)
+
+
+@given(st.sampled_from(sorted(shipped_targets())).flatmap(
+    lambda name: mutated_default(tuple(shipped_targets()[name].read_text().splitlines()))))
+def test_fuzz_mutated_targets_files(text):
+    """Shipped targets files with lines dropped and values replaced: parsed, or refused in
+    one line (calibrate population, calibrate definition)."""
+    try:
+        targets = parse_targets(text)
+    except InputError as err:
+        assert str(err).strip() and "\n" not in str(err)
+        return
+    assert all(t.sd > 0 and math.isfinite(t.mean) for t in targets.targets)
+
+
+# ---------------------------------------------------------------- commands on a small table
+@functools.cache
+def small_table() -> Path:
+    """A cohort of two M1 members, made once per session, that the fuzzed commands read."""
+    import popsim
+    folder = Path(tempfile.mkdtemp(prefix="popsim-fuzz-"))
+    popsim.cohort(n=2, grade="severe", valve="M1", seed=3, out=folder / "c.parquet")
+    return folder / "c.parquet"
+
+
+TABLE_OUT = st.one_of(OUT, st.sampled_from([
+    "c.parquet", "./c.parquet", "c.csv", "x.txt", ".csv", "sub/x.csv", "new/x.csv",
+    "E" * 250 + ".csv", "E" * 251 + ".csv", "\u00fc.csv", "a b.csv", "folder.parquet/x.csv"]))
+ANALYZE = st.tuples(st.just(["analyze", "c.parquet"]),
+                    option("--by", st.sampled_from(["grade", "area_cm2", "seed", "x", ""])),
+                    option("--out", TABLE_OUT)).map(flatten)
+EXPORT = st.tuples(st.just(["export"]),
+                   st.sampled_from([["c.parquet"], ["missing.parquet"], ["notes.parquet"],
+                                    ["folder.parquet"], ["."]]),
+                   option("--out", TABLE_OUT)).map(flatten)
+WHATIF = st.tuples(st.just(["whatif"]), st.sampled_from([["c.parquet"], ["notes.parquet"]]),
+                   option("--area", st.one_of(
+                       st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1,
+                                max_size=2).map(lambda xs: ",".join(map(repr, xs))),
+                       st.sampled_from(["0.8", "1.2,1.6", "0.8,0.8", "9", "0", "a", ",", ""]))),
+                   option("--heart-rate", junk_float(["70", "100"])),
+                   option("--contractility", junk_float(["0.8", "1.3"])),
+                   option("--out", TABLE_OUT)).map(flatten)
+
+
+def contents(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*")
+            if p.is_file()}
+
+
+def check_table_command(args: list[str]) -> None:
+    """A command that reads c.parquet: a run that writes what it names, or one line with exit
+    code 2 and nothing left; never a lock, a temporary file, or a changed input."""
+    import shutil
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        prepare(folder)
+        shutil.copy(small_table(), folder / "c.parquet")
+        original = (folder / "c.parquet").read_bytes()
+        before, snapshot = listing(folder), contents(folder)
+        code, stdout, stderr = run_cli(args, cwd=folder)
+        lines = stderr.strip().splitlines()
+        assert (folder / "c.parquet").read_bytes() == original, (args, "the input changed")
+        if code == 2:
+            assert len(lines) == 1 and lines[0].startswith("popsim: error: "), (args, stderr)
+            assert listing(folder) == before, (args, "a refusal left files behind")
+            return
+        assert code == 0, (args, code, stderr)
+        after = set(listing(folder)) - set(before)
+        assert not [p for p in after if p.endswith((".lock", ".parts", ".partial"))], after
+        assert contents(folder) != snapshot, (args, "nothing written")
+
+
+@given(ANALYZE)
+def test_fuzz_analyze_paths(args):
+    check_table_command(args)
+
+
+@given(EXPORT)
+def test_fuzz_export_paths(args):
+    check_table_command(args)
+
+
+@given(WHATIF)
+def test_fuzz_whatif_options(args):
+    check_table_command(args)
+
+
+# ---------------------------------------------------------------- the Python API
+def numpy_scalars(valid_low: int, valid_high: int):
+    """Valid integers as Python and numpy scalars of every integer type, and junk."""
+    import numpy as np
+    types = [int, np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32,
+             np.uint64, np.intp]
+    return st.one_of(
+        st.tuples(st.sampled_from(types), st.integers(valid_low, valid_high)).map(
+            lambda pair: pair[0](pair[1])),
+        st.sampled_from([np.float64(2.0), np.float32(1.5), np.bool_(True), True, -1,
+                         np.int64(-1), np.uint64(2 ** 63), 2 ** 70, "2", None, 1.0,
+                         np.array(2), np.array([2])]))
+
+
+@given(n=numpy_scalars(1, 2), seed=numpy_scalars(0, 3), chunk_size=numpy_scalars(1, 2),
+       max_beats=numpy_scalars(2, 3))
+def test_fuzz_python_api_with_numpy_scalars(n, seed, chunk_size, max_beats):
+    """popsim.cohort with numpy scalars: a table written and read back, or an InputError;
+    never a TypeError from deep inside, never a leftover."""
+    import popsim
+    with tempfile.TemporaryDirectory() as name:
+        out = Path(name) / "a.parquet"
+        try:
+            frame = popsim.cohort(n=n, grade="mild", valve="M1", seed=seed,
+                                  chunk_size=chunk_size, max_beats=max_beats, out=out)
+        except InputError as err:
+            assert str(err).strip() and "\n" not in str(err)
+            assert sorted(os.listdir(name)) == []
+            return
+        assert len(frame) == int(n) and len(popsim.read(out)) == int(n)
+        assert sorted(os.listdir(name)) == ["a.parquet"]
 
 
 def test_the_fuzz_profiles_are_registered():
