@@ -1,4 +1,8 @@
-"""Solver settings and the call into the kernels (the only place popsim calls them)."""
+"""Solver settings and the door to the integration kernels: a cohort or one member is
+integrated through run_cohort, launch_cohort or run_member_with_waveform here (popsim's
+simulate, the cohort runner, calibration and the Dask worker call these). The kernels'
+smaller pieces are called directly where they are the subject: the waveform observer by
+popsim.simulation, the right-hand side by popsim.bench's reference solvers."""
 
 from __future__ import annotations
 

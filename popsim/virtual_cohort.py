@@ -1,5 +1,7 @@
-"""Virtual cohorts: sample members, start them near their limit cycle, run them in chunks to a
-periodic steady state, and write one Parquet row per member (resumable, atomic)."""
+"""Virtual cohorts: the request (CohortRequest), its members sampled from the cohort
+definition (sample_members), their starts near the limit cycle, and the chunks they run in to
+a periodic steady state (run_chunks). popsim.results builds and stores the rows and
+popsim.runner writes the file."""
 
 from __future__ import annotations
 

@@ -300,3 +300,13 @@ def test_a_chain_that_never_moves_is_a_failure_not_a_posterior():
                             patient=SimpleNamespace(measurements=()))
     with pytest.raises(RunFailed, match="the chain did not move"):
         sample_posterior(model, walkers=4, steps=20, seed=0)
+
+
+def test_grade_of_area_names_every_area():
+    """Above the mild band is no stenosis, below the critical band still critical (issue 28:
+    areas of 2.0 cm2 and above were labelled mild)."""
+    from popsim.calibration.patient import grade_of_area
+    areas = np.array([0.2, 0.3, 0.59, 0.6, 0.99, 1.0, 1.49, 1.5, 1.99, 2.0, 3.5])
+    assert grade_of_area(areas).tolist() == [
+        "critical", "critical", "critical", "severe", "severe", "moderate", "moderate",
+        "mild", "mild", "none", "none"]

@@ -362,12 +362,16 @@ def sample_posterior(model: PatientModel, walkers: int = 32, steps: int = 400,
 
 
 def grade_of_area(area: np.ndarray) -> np.ndarray:
-    """The grade band (popsim.cohorts.grades) each opening area falls in."""
+    """The grade band (popsim.cohorts.grades) each opening area falls in: at or above every
+    band "none" (no stenosis), below every band the narrowest band's grade."""
     from popsim.cohorts.grades import GRADES
-    names = np.full(area.shape, "mild", dtype=object)
-    for name, band in GRADES.items():
-        if band:
-            names[(area >= band[0]) & (area < band[1])] = name
+    area = np.asarray(area, dtype=float)
+    names = np.full(area.shape, "none", dtype=object)
+    bands = {name: band for name, band in GRADES.items() if band}
+    for name, band in bands.items():
+        names[(area >= band[0]) & (area < band[1])] = name
+    narrowest = min(bands, key=lambda name: bands[name][0])
+    names[area < bands[narrowest][0]] = narrowest
     return names.astype(str)
 
 
