@@ -18,10 +18,11 @@ from typing import Optional
 import numpy as np
 import typer
 
-from popsim import __version__
+from popsim._version import __version__
 from popsim.cohorts.grades import GRADES
 from popsim.devices import DEVICES
-from popsim.valve_models import VALVE_MODEL_TABLE
+from popsim.model import defaults
+from popsim.model.valve_models import VALVE_MODEL_TABLE
 
 
 def _click_exception(name: str) -> type[Exception]:
@@ -38,6 +39,16 @@ VALVE_HELP = "Valve model: " + "; ".join(f"{model.name}, {model.description}"
                                          for model in VALVE_MODEL_TABLE) + "."
 
 
+def _tolerance(value: float) -> str:
+    """A tolerance as the help writes it: 1e-5, not 1e-05 or 0.00001."""
+    return f"{value:.0e}".replace("e-0", "e-")
+
+
+COHORT_RTOL_TEXT, COHORT_ATOL_TEXT = (_tolerance(defaults.COHORT_RTOL),
+                                      _tolerance(defaults.COHORT_ATOL))
+PAPER_RTOL_TEXT, PAPER_ATOL_TEXT = _tolerance(defaults.PAPER_RTOL), _tolerance(defaults.PAPER_ATOL)
+
+
 def _choices(name: str, values) -> type[enum.Enum]:
     """An option's choices as an enumeration (typer lists them in the help and completes
     them in the shell); each member's name and value are the text the user types."""
@@ -46,9 +57,9 @@ def _choices(name: str, values) -> type[enum.Enum]:
 
 Valve = _choices("Valve", (model.name for model in VALVE_MODEL_TABLE))
 Grade = _choices("Grade", [*GRADES, "all"])
-Method = _choices("Method", ("tsit5", "rk4"))
+Method = _choices("Method", defaults.METHOD_NAMES)
 ParameterSet = _choices("ParameterSet", ("default", "as_printed"))
-Start = _choices("Start", ("fitted", "limit-cycle", "paper"))
+Start = _choices("Start", defaults.START_STRATEGIES)
 Scheduler = _choices("Scheduler", ("local", "dask"))
 Device = _choices("Device", DEVICES)
 PlotKind = _choices("PlotKind", ("gradient-area", "distributions", "waveforms", "sobol"))
@@ -134,8 +145,8 @@ def _parse_sets(pairs: list[str]) -> dict[str, float]:
 @contextlib.contextmanager
 def _writing(*outs: Path):
     """Hold the output lock of every path in ``outs`` while the block writes them: a cohort
-    or another command writing the same file meanwhile is refused (popsim.outputs)."""
-    from popsim.outputs import OutputLock
+    or another command writing the same file meanwhile is refused (popsim.io.guard)."""
+    from popsim.io.guard import OutputLock
     with contextlib.ExitStack() as stack:
         for out in outs:
             stack.enter_context(OutputLock(out, " ".join(["popsim", *sys.argv[1:]])))
@@ -145,7 +156,7 @@ def _writing(*outs: Path):
 def _write_table(frame, out: Path) -> None:
     """A small result table as Parquet or CSV, by the suffix of ``out`` (TABLE_SUFFIXES)."""
     import pyarrow as pa
-    from popsim.io import write_csv_atomically, write_table_atomically
+    from popsim.io.files import write_csv_atomically, write_table_atomically
     table = pa.Table.from_pandas(frame, preserve_index=False)
     with _writing(out):
         if out.suffix.lower() == ".csv":
@@ -170,7 +181,7 @@ def _default_output(source: Path, tail: str, field: str) -> Path:
 def _check_table_target(out: Path, inputs: tuple[Path, ...] = ()) -> None:
     """A summary table's path: .parquet or .csv, writable, not someone else's file, not one of
     the command's ``inputs``."""
-    from popsim.outputs import check_not_an_input, check_output_path, check_parquet_target
+    from popsim.io.guard import check_not_an_input, check_output_path, check_parquet_target
     check_not_an_input(out, inputs)
     check_output_path(out, "out", TABLE_SUFFIXES)
     if out.suffix.lower() == ".parquet":
@@ -215,8 +226,9 @@ def _device_option():
 
 
 def _chunk_option(what: str):
-    return _option(None, help=f"Members per saved chunk and row group (default 250 on the "
-                   f"CPU, 100,000 on a GPU){what}.", panel=OUTPUT, show_default=False)
+    return _option(None, help=f"Members per saved chunk and row group (default "
+                   f"{defaults.CHUNK_SIZE:,} on the CPU, {defaults.CUDA_CHUNK_SIZE:,} on a "
+                   f"GPU){what}.", panel=OUTPUT, show_default=False)
 
 
 def _set_option(help: str):
@@ -256,23 +268,26 @@ def simulate(
                                     "state; the other model and solver options are then "
                                     "ignored.", panel=MODEL, metavar="FILE:ROW"),
     steady: bool = _flag(False, "--steady", "Run to steady state as a cohort row does (rtol "
-                         "1e-5, atol 1e-7 unless given; until the beat-to-beat change is below "
-                         "--steady-tol, at most --max-beats) instead of the paper's protocol "
-                         "(--beats beats at rtol 1e-4).", SOLVER),
+                         f"{COHORT_RTOL_TEXT}, atol {COHORT_ATOL_TEXT} unless given; "
+                         "until the beat-to-beat change is below --steady-tol, at most "
+                         "--max-beats) instead of the paper's protocol (--beats beats at rtol "
+                         f"{PAPER_RTOL_TEXT}).", SOLVER),
     beats: int = _option(10, help="The paper's protocol: beats from the paper's start (2 to "
                          "10,000); the last one is summarised.", panel=SOLVER),
-    steady_tol: float = _option(1e-3, help="With --steady: largest beat-to-beat relative "
+    steady_tol: float = _option(defaults.STEADY_TOL, help="With --steady: largest "
+                                "beat-to-beat relative "
                                 "change of the summary, in (0, 1).", panel=SOLVER),
     max_beats: int = _option(100, help="With --steady: beats at most (2 to 10,000).",
                              panel=SOLVER),
-    method: Method = _option("tsit5", help="tsit5 (adaptive Tsitouras 5/4) or rk4 "
+    method: Method = _option(defaults.METHOD_NAMES[0], help="tsit5 (adaptive Tsitouras 5/4) or rk4 "
                              "(fixed-step classic Runge-Kutta).", panel=SOLVER),
     dt: Optional[float] = _option(None, help="Fixed step of rk4 in s, in (0, 0.1] (default "
                                   "1e-4 s); ignored by tsit5.", panel=SOLVER),
-    rtol: Optional[float] = _option(None, help=RTOL_HELP + " Default 1e-4 (the paper's), "
-                                    "1e-5 with --steady.", panel=SOLVER),
-    atol: Optional[float] = _option(None, help=ATOL_HELP + " Default 1e-6, 1e-7 with "
-                                    "--steady.", panel=SOLVER),
+    rtol: Optional[float] = _option(None, help=RTOL_HELP + f" Default {PAPER_RTOL_TEXT} "
+                                    f"(the paper's), {COHORT_RTOL_TEXT} with --steady.",
+                                    panel=SOLVER),
+    atol: Optional[float] = _option(None, help=ATOL_HELP + f" Default {PAPER_ATOL_TEXT}, "
+                                    f"{COHORT_ATOL_TEXT} with --steady.", panel=SOLVER),
     as_json: bool = _flag(False, "--json", "Print one JSON object instead of a table.", OUTPUT),
     waveform: Optional[Path] = _option(None, help="Write the last beat's pressures [mmHg], "
                                        "flows [mL/s], volumes [mL], angles [deg], area ratios, "
@@ -281,19 +296,19 @@ def simulate(
 ):
     """Simulate the paper's patient (or one cohort member) and print its last beat: the
     beat summary, the clinical measures, the solver's work and the beat-to-beat change."""
-    from popsim.simulation import simulate as run
-    from popsim.columns import column_units
-    from popsim.tables import COUNTER_DEFINITIONS, SUMMARY_UNITS
+    from popsim.patient.simulate import simulate as run
+    from popsim.io.columns import column_units
+    from popsim.model.tables import COUNTER_DEFINITIONS, SUMMARY_UNITS
     units = column_units()
 
     if waveform is not None:
-        from popsim.member import member_file
-        from popsim.outputs import check_not_an_input, check_parquet_target
+        from popsim.virtual_cohort.member import member_file
+        from popsim.io.guard import check_not_an_input, check_parquet_target
         if member is not None:
             check_not_an_input(waveform, (member_file(member),), "waveform")
         check_parquet_target(waveform, "waveform")
     if member is not None:
-        from popsim.member import simulate_member_row
+        from popsim.virtual_cohort.member import simulate_member_row
         result = simulate_member_row(member, waveform=waveform is not None)
         case, area = None, None
     else:
@@ -303,7 +318,7 @@ def simulate(
                      waveform=waveform is not None, steady=steady, steady_tol=steady_tol,
                      max_beats=max_beats)
     if waveform is not None:
-        from popsim.io import write_waveform
+        from popsim.patient.simulate import write_waveform
         write_waveform(result, waveform)
     record = result.as_dict()
     record["case"] = case if area is None else None
@@ -340,7 +355,7 @@ def simulate(
 
 def _steadiness(result, steady: bool) -> str:
     """One line on whether the last beat is the patient's steady state."""
-    from popsim.virtual_cohort import STEADY_TOL
+    from popsim.virtual_cohort.members import STEADY_TOL
     change = f"beat-to-beat change {result.beat_to_beat_change:.2%}"
     if steady:
         verdict = "steady state" if result.at_steady_state else "not at steady state"
@@ -373,16 +388,19 @@ def cohort(
     set_: list[str] = _set_option("Fix one parameter for every member (popsim parameters "
                                   "lists them; not the aortic opening, which the grade sets); "
                                   "repeatable."),
-    steady_tol: float = _option(1e-3, help="Steady state: largest beat-to-beat relative change "
+    steady_tol: float = _option(defaults.STEADY_TOL, help="Steady state: largest beat-to-beat "
+                                "relative change "
                                 "of the summary, in (0, 1).", panel=SOLVER),
-    max_beats: int = _option(30, help="Beats at most (up to 10,000); a member still above "
+    max_beats: int = _option(defaults.MAX_BEATS, help="Beats at most (up to 10,000); a "
+                             "member still above "
                              "--steady-tol then is written with status not_converged.",
                              panel=SOLVER),
-    rtol: float = _option(1e-5, help=RTOL_HELP + " Below the paper's 1e-4, where beat "
+    rtol: float = _option(defaults.COHORT_RTOL, help=RTOL_HELP + " Below the paper's "
+                          f"{PAPER_RTOL_TEXT}, where beat "
                           "summaries carry up to 0.5% of noise from beat to beat: more than "
                           "the steady tolerance.", panel=SOLVER),
-    atol: float = _option(1e-7, help=ATOL_HELP, panel=SOLVER),
-    start: Start = _option("fitted", help="fitted (each member's limit cycle "
+    atol: float = _option(defaults.COHORT_ATOL, help=ATOL_HELP, panel=SOLVER),
+    start: Start = _option(defaults.START_STRATEGIES[0], help="fitted (each member's limit cycle "
                            "predicted from 256 pilot members of its group), limit-cycle (the "
                            "nominal patient's periodic state, rescaled to each member's blood "
                            "volume) or paper (the paper's start).", panel=SOLVER),
@@ -425,11 +443,11 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
                  rtol, atol, start, chunk_size, quiet, scheduler="local", address=None,
                  workers=None, device="cpu"):
     from popsim.api import cohort_request
-    from popsim.virtual_cohort import set_threads
-    from popsim.distributed import check_options
+    from popsim.virtual_cohort.members import set_threads
+    from popsim.cluster.client import check_options
     from popsim.errors import InputError
     from popsim.progress import Progress
-    from popsim.runner import run_to_parquet
+    from popsim.virtual_cohort.run import run_to_parquet
 
     if out.suffix != ".parquet":
         raise InputError("out", "a path ending in .parquet (for CSV, popsim export converts "
@@ -440,10 +458,10 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
     request = cohort_request(kind, valve, seed, spec, _parse_sets(set_), steady_tol,
                              max_beats, rtol, atol, start, chunk_size, device)
     if scheduler == "dask":
-        from popsim.distributed import prepare_dask_run
+        from popsim.cluster.client import prepare_dask_run
         members = prepare_dask_run(request, out, resume)
     else:
-        from popsim.runner import prepare_run
+        from popsim.virtual_cohort.run import prepare_run
         used = set_threads(threads)
         members = prepare_run(request, out, resume)
     progress = Progress(request.size, quiet=quiet)
@@ -454,7 +472,7 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
         f"{', '.join(groups)}), valve {request.valve.upper()}, seed {seed}"
     try:
         if scheduler == "dask":
-            from popsim.distributed import describe_cluster, open_client, run_on_dask
+            from popsim.cluster.client import describe_cluster, open_client, run_on_dask
             with open_client(address, workers) as client:
                 if not quiet:
                     print(f"{about}, {describe_cluster(client)} -> {out}/", file=sys.stderr)
@@ -480,7 +498,7 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
 
 
 def _parse_areas(text: str) -> tuple[float, ...]:
-    from popsim.virtual_cohort import AREAS_LIMIT
+    from popsim.virtual_cohort.members import AREAS_LIMIT
     from popsim.errors import InputError
     try:
         if ":" in text:
@@ -513,12 +531,13 @@ def sweep(
     spec: Optional[Path] = _option(None, help=SPEC_HELP, panel=COHORT),
     valve: Valve = _valve_option(),
     set_: list[str] = _set_option("Fix one parameter for every member; repeatable."),
-    steady_tol: float = _option(1e-3, help="Steady-state tolerance, in (0, 1).", panel=SOLVER),
-    max_beats: int = _option(30, help="Beats at most.", panel=SOLVER),
-    rtol: float = _option(1e-5, help=RTOL_HELP, panel=SOLVER),
-    atol: float = _option(1e-7, help=ATOL_HELP, panel=SOLVER),
-    start: Start = _option("fitted", help="fitted, limit-cycle or paper (see popsim "
-                           "cohort -h).", panel=SOLVER),
+    steady_tol: float = _option(defaults.STEADY_TOL, help="Steady-state tolerance, in (0, 1).",
+                                panel=SOLVER),
+    max_beats: int = _option(defaults.MAX_BEATS, help="Beats at most.", panel=SOLVER),
+    rtol: float = _option(defaults.COHORT_RTOL, help=RTOL_HELP, panel=SOLVER),
+    atol: float = _option(defaults.COHORT_ATOL, help=ATOL_HELP, panel=SOLVER),
+    start: Start = _option(defaults.START_STRATEGIES[0], help="fitted, limit-cycle or paper "
+                           "(see popsim cohort -h).", panel=SOLVER),
     out: Path = _option(Path("sweep.parquet"), help="Output Parquet file.", panel=OUTPUT),
     resume: bool = _flag(False, "--resume", "Continue an interrupted sweep.", OUTPUT),
     chunk_size: Optional[int] = _chunk_option("; with --scheduler dask, per partition"),
@@ -558,7 +577,7 @@ def analyze(
     systolic pressure, the ejection time beside the one the timing law's regression predicts
     for the members' heart rates; the share whose grades by area, gradient and velocity
     disagree; and, for valves severe by area, the share of each flow-gradient class."""
-    from popsim.analysis import describe, format_table, read_results, unweighted_groups
+    from popsim.analysis.summaries import describe, format_table, read_results, unweighted_groups
 
     out = out or _default_output(results, "-summary.parquet", "RESULTS")
     _check_table_target(out, (results,))
@@ -604,10 +623,10 @@ def sensitivity(
     the parameter's bounds."""
     from popsim.cohorts.grades import band_midpoint
     from popsim.cohorts.spec import load_spec
-    from popsim.virtual_cohort import CohortRequest, cohort_settings, set_threads
+    from popsim.virtual_cohort.members import CohortRequest, cohort_settings, set_threads
     from popsim.errors import InputError
     from popsim.progress import Progress
-    from popsim.sensitivity import (
+    from popsim.analysis.sobol import (
         check_base_samples, cohort_evaluator, describe_indices, problem_from_spec, run_count,
         sobol_indices,
     )
@@ -679,10 +698,10 @@ def plot(
     """Figures for papers, with units, n, valve model and seed: gradient and jet velocity
     against area with the population band and guideline thresholds, distributions per
     group, PV loop and waveforms with valve opening and closing marked, Sobol indices."""
-    from popsim import plots
-    from popsim.analysis import read_results
+    from popsim.plots import figures as plots
+    from popsim.analysis.summaries import read_results
     from popsim.errors import InputError
-    from popsim.outputs import check_output_path
+    from popsim.io.guard import check_output_path
 
     out = out or Path(f"{kind.value}.png")
     check_output_path(out, "out", plots.FORMATS)
@@ -705,10 +724,10 @@ def plot(
         figure = plots.sobol_bars(read_results(results, ["output", "parameter", "S1", "ST"]))
     else:
         if member is not None:
-            from popsim.member import simulate_member_row
+            from popsim.virtual_cohort.member import simulate_member_row
             result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
         else:
-            from popsim.simulation import simulate as run
+            from popsim.patient.simulate import simulate as run
             result = run(valve=valve.value, case=case, waveform=True)
             title = f"{valve.value}, case {case}"
         figure = plots.waveforms(result.waveform, f"popsim {title}: last beat")
@@ -751,10 +770,10 @@ def calibrate_population(
     from popsim.calibration.observables import observable
     from popsim.calibration.population import describe_fit, fit_population, weighted_table
     from popsim.calibration.targets import load_targets
-    from popsim.io import write_table_atomically
-    from popsim.outputs import check_not_an_input, check_output_path, check_parquet_target
-    from popsim.reader import read_table
-    from popsim import plots
+    from popsim.io.files import write_table_atomically
+    from popsim.io.guard import check_not_an_input, check_output_path, check_parquet_target
+    from popsim.io.read import read_table
+    from popsim.plots import figures as plots
 
     out = out or _default_output(results, "-calibrated.parquet", "RESULTS")
     figure = figure or out.with_suffix(".png")
@@ -812,7 +831,7 @@ def calibrate_definition(
     weighted again, until the weights are near equal or --iterations are done. Writes the last
     iteration's definition; each fitted number's source says how it was obtained."""
     from popsim.calibration.definition_run import DefinitionRun
-    from popsim.virtual_cohort import set_threads
+    from popsim.virtual_cohort.members import set_threads
 
     run = DefinitionRun.prepare(results, [t for t in targets], out, fit, iterations, members,
                                 seed, resume, quiet)
@@ -851,10 +870,10 @@ def calibrate_patient(
     )
     from popsim.errors import InputError
     from popsim.cohorts.spec import load_spec
-    from popsim.io import write_table_atomically
-    from popsim.outputs import check_output_path, check_parquet_target
+    from popsim.io.files import write_table_atomically
+    from popsim.io.guard import check_output_path, check_parquet_target
     from popsim.progress import Progress
-    from popsim import plots
+    from popsim.plots import figures as plots
 
     out = out or _default_output(patient, "-posterior.parquet", "PATIENT")
     figure = figure or out.with_suffix(".png")
@@ -902,7 +921,7 @@ def whatif(
     area of --area on its own; --heart-rate and --contractility together), and report the
     predicted Doppler mean gradient, peak velocity, stroke volume, systolic and LV systolic
     pressure and cardiac output: median and 90% interval over the members."""
-    from popsim.analysis import read_results
+    from popsim.analysis.summaries import read_results
     from popsim.calibration.whatif import Scenario, format_predictions, predict
 
     out = out or _default_output(posterior, "-whatif.csv", "POSTERIOR")
@@ -930,7 +949,7 @@ def parameters(
 ) -> None:
     """List the model's parameters: name, nominal value, unit, allowed range, meaning and
     source (the names --set and a cohort definition take)."""
-    from popsim.parameters import PARAMETER_TABLE
+    from popsim.model.parameters import PARAMETER_TABLE
     if as_json:
         print(json.dumps([{"name": p.name, "value": p.value, "unit": p.unit,
                            "low": _finite_or_none(p.low), "high": _finite_or_none(p.high),
@@ -962,9 +981,9 @@ def export(
 ):
     """Write a popsim table as CSV (one header line; categories as their names; NaN as an
     empty field), for tools that do not read Parquet. Units: docs/columns.md."""
-    from popsim.io import write_csv_atomically
-    from popsim.outputs import check_output_path
-    from popsim.reader import read_table
+    from popsim.io.files import write_csv_atomically
+    from popsim.io.guard import check_output_path
+    from popsim.io.read import read_table
 
     out = out or _default_output(results, ".csv", "RESULTS")
     check_output_path(out, "out", (".csv",))
@@ -994,14 +1013,14 @@ def bench(
         raise RunFailed("popsim bench compares popsim with scipy's solve_ivp, and scipy is not "
                         'installed: pip install scipy (or pip install ".[test]")')
     if as_json is not None:
-        from popsim.outputs import check_output_path
+        from popsim.io.guard import check_output_path
         check_output_path(as_json, "json", (".json",))
     print("popsim bench" + (" --quick" if quick else "") + ": 10 beats per member, compile "
           "time excluded (every method runs once first)")
     report = run_benchmark(quick=quick)
     print(matched_text(report["matched"]))
     if as_json is not None:
-        from popsim.io import atomic_path
+        from popsim.io.files import atomic_path
         with atomic_path(as_json) as tmp:
             tmp.write_text(json.dumps(report, indent=1))
         print(f"wrote {as_json}")
@@ -1032,9 +1051,9 @@ def _interrupt(signum, frame) -> None:
 
 def _end_interrupted() -> None:
     """Exit 130. A kernel call the signal cut short runs on in a thread of its own
-    (popsim.engine.call_interruptibly); whatever was saved is saved and the locks are
+    (popsim.solver.call_interruptibly); whatever was saved is saved and the locks are
     released by now, so the process ends at once rather than wait for it."""
-    engine = sys.modules.get("popsim.engine")
+    engine = sys.modules.get("popsim.solver")
     if engine is not None and engine.kernel_running():
         sys.stdout.flush()
         sys.stderr.flush()

@@ -31,9 +31,9 @@ from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
 from popsim.kernels.stepper import evaluate_rhs
 from popsim.kernels.summary import N_SUMMARIES
 from popsim.kernels.tableaus import TSIT5
-from popsim.engine import run_member_with_waveform, SolverSettings
-from popsim.model import patient_vector
-from popsim.valve_models import VALVE_MODEL_TABLE
+from popsim.solver import run_member_with_waveform, SolverSettings
+from popsim.model.cases import patient_vector
+from popsim.model.valve_models import VALVE_MODEL_TABLE
 
 BEATS = 10
 

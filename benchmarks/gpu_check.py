@@ -34,8 +34,8 @@ def run_cohort(n: int, device: str, out: Path) -> float:
     """Seconds to run the severe M3 cohort of n members on device to ``out`` (end to end:
     sampling, starts, members, Parquet)."""
     from popsim.api import cohort_request
-    from popsim.runner import run_to_parquet
-    from popsim.virtual_cohort import COHORT_ATOL, COHORT_RTOL, MAX_BEATS, STEADY_TOL
+    from popsim.virtual_cohort.run import run_to_parquet
+    from popsim.virtual_cohort.members import COHORT_ATOL, COHORT_RTOL, MAX_BEATS, STEADY_TOL
 
     request = cohort_request(dict(n=n, grade=REQUEST["grade"]), REQUEST["valve"],
                              REQUEST["seed"], None, {}, STEADY_TOL, MAX_BEATS, COHORT_RTOL,
@@ -64,7 +64,7 @@ def differences(cpu_file: Path, gpu_file: Path) -> dict:
     import numpy as np
     import pandas as pd
 
-    from popsim.tables import SUMMARY_NAMES
+    from popsim.model.tables import SUMMARY_NAMES
 
     cpu = pd.read_parquet(cpu_file).set_index("member_id")
     gpu = pd.read_parquet(gpu_file).set_index("member_id").loc[cpu.index]

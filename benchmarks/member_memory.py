@@ -1,5 +1,6 @@
 """Memory a cohort's members hold while it runs: peak resident memory of sampling and starting
-N members (paper start, so no kernel runs), per member. Sets popsim.virtual_cohort.MEMBER_BYTES.
+N members (paper start, so no kernel runs), per member. Sets
+popsim.virtual_cohort.members.MEMBER_BYTES.
 
     python benchmarks/member_memory.py [N]
 """
@@ -7,7 +8,7 @@ N members (paper start, so no kernel runs), per member. Sets popsim.virtual_coho
 import resource
 import sys
 
-from popsim.virtual_cohort import MEMBER_BYTES, CohortRequest, build_members
+from popsim.virtual_cohort.members import MEMBER_BYTES, CohortRequest, build_members
 
 
 def peak_bytes() -> int:

@@ -6,9 +6,9 @@ import numpy as np
 
 from popsim.cohorts.copula import cholesky_factor, copula_uniforms, per_member, truncated_quantile
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution
-from popsim.body import complete_body
+from popsim.model.body import complete_body
 from popsim.errors import InputError
-from popsim.parameters import PARAMETER_INDEX
+from popsim.model.parameters import PARAMETER_INDEX
 
 MAX_REDRAWS = 200
 
@@ -70,7 +70,7 @@ def correlated_uniforms(spec: CohortSpec, n: int,
 
 def sample_body(spec: CohortSpec, male: np.ndarray, rng: np.random.Generator,
                 uniforms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
-    """Height, weight and body-mass index of the members (popsim.body.complete_body: the
+    """Height, weight and body-mass index of the members (popsim.model.body.complete_body: the
     definition draws height and one of the other two; NaN where it draws none)."""
     drawn: dict[str, np.ndarray] = {}
     for dist in spec.body:

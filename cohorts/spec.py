@@ -15,10 +15,10 @@ import numpy as np
 from popsim.cohorts.copula import cholesky_factor, correlation_matrix, is_degenerate
 from popsim.cohorts.sexes import SEXES, by_sex
 from popsim.cohorts.timing import ActivationTiming, parse_timing
-from popsim.body import BODY_BUILD, BODY_SIZE
+from popsim.model.body import BODY_BUILD, BODY_SIZE
 from popsim.errors import InputError
-from popsim.model import OPENING_PARAMETERS
-from popsim.parameters import PARAMETERS
+from popsim.model.cases import OPENING_PARAMETERS
+from popsim.model.parameters import PARAMETERS
 
 DEFAULT_SPEC = Path(__file__).with_name("adult_aortic_stenosis.toml")
 # popsim 0.2.0's default (a community sample around the paper's patient), kept for its rows
@@ -55,7 +55,7 @@ class CohortSpec:
     description: str
     male_fraction: float
     parameters: tuple[ParameterDistribution, ...] = field(default_factory=tuple)
-    body: tuple[ParameterDistribution, ...] = field(default_factory=tuple)  # popsim.body
+    body: tuple[ParameterDistribution, ...] = field(default_factory=tuple)  # popsim.model.body
     text: str = ""  # the definition as written, for the output's metadata
     timing: ActivationTiming | None = None  # cohorts/timing.py; None: the fractions as drawn
     correlations: tuple[Correlation, ...] = ()  # a Gaussian copula (cohorts/copula.py)
@@ -81,7 +81,7 @@ def _parameter(name: str, entry: dict, section: str = "parameters",
     """One [section.NAME] table: how NAME, a row of ``table``, is drawn."""
     where = f"{section}.{name}"
     if name not in table:
-        allowed = ("a parameter of popsim.parameters.PARAMETER_TABLE" if table is PARAMETERS
+        allowed = ("a parameter of popsim.model.parameters.PARAMETER_TABLE" if table is PARAMETERS
                    else "one of " + ", ".join(table))
         raise InputError(where, allowed, name)
     if not isinstance(entry, dict):

@@ -3,14 +3,14 @@
 Kernels address a member's numbers by integer constants that Numba folds into the compiled
 code. Each is derived here from one table row, never declared twice:
 
-- parameter ``name`` of popsim.parameters.PARAMETER_TABLE is row ``NAME`` of ``params``
+- parameter ``name`` of popsim.model.parameters.PARAMETER_TABLE is row ``NAME`` of ``params``
   (e.g. ``L.CQ_AO``);
-- state ``name`` of popsim.tables.STATES is slot ``NAME`` (``L.V_LV``);
-- right-hand-side output ``name`` of popsim.tables.RHS_OUTPUTS is column ``AUX_NAME``;
-- summary ``name`` of popsim.tables.SUMMARIES is slot ``S_NAME`` (``L.S_STROKE_VOLUME_ML``);
-- counter ``name`` of popsim.tables.COUNTERS is slot ``C_NAME``;
-- status ``name`` of popsim.tables.STATUSES is code ``STATUS_NAME``;
-- valve model ``name`` of popsim.valve_models.VALVE_MODEL_TABLE is code ``NAME`` (``L.M3``),
+- state ``name`` of popsim.model.tables.STATES is slot ``NAME`` (``L.V_LV``);
+- right-hand-side output ``name`` of popsim.model.tables.RHS_OUTPUTS is column ``AUX_NAME``;
+- summary ``name`` of popsim.model.tables.SUMMARIES is slot ``S_NAME`` (``L.S_STROKE_VOLUME_ML``);
+- counter ``name`` of popsim.model.tables.COUNTERS is slot ``C_NAME``;
+- status ``name`` of popsim.model.tables.STATUSES is code ``STATUS_NAME``;
+- valve model ``name`` of popsim.model.valve_models.VALVE_MODEL_TABLE is code ``NAME`` (``L.M3``),
   and ``HAS_LEAFLETS[code]``, ``NOZZLE_LAW[code]``, ``GEOMETRIC_LEAFLET_GAIN[code]`` are what
   it can do.
 
@@ -19,10 +19,10 @@ Per-valve quantities come in blocks of four in valve order AO, MI, PO, TI, so th
 are the kernels' own workspace and are declared here.
 """
 
-from popsim.parameters import PARAMETER_TABLE
-from popsim.tables import (COUNTERS, QUADRATURES, RHS_OUTPUTS, STATES, STATUSES, SUMMARIES,
+from popsim.model.parameters import PARAMETER_TABLE
+from popsim.model.tables import (COUNTERS, QUADRATURES, RHS_OUTPUTS, STATES, STATUSES, SUMMARIES,
                            VALVES, CIRCULATION_STATES)
-from popsim.valve_models import VALVE_MODEL_TABLE
+from popsim.model.valve_models import VALVE_MODEL_TABLE
 
 
 def _indices(prefix: str, rows) -> dict[str, int]:

@@ -4,7 +4,7 @@ Extrema of pressures, volumes and gradients are taken over the step ends and the
 the steps' continuous extensions, refined by a parabola around each sampled extremum; the jet
 velocity over the step ends. Integrals use the step quadratures of kernels/stepper.py, so
 stroke volume and mean gradient are integrated to the method's order. Definitions: MODEL.md,
-"What a beat's summary means"; popsim/tables.py (SUMMARIES) declares each column.
+"What a beat's summary means"; popsim/model/tables.py (SUMMARIES) declares each column.
 """
 
 import math
@@ -15,7 +15,7 @@ from popsim.kernels.jit import hot_kernel
 from popsim.kernels import layout as L
 from popsim.kernels.heart import elastances
 
-N_SUMMARIES = L.N_SUMMARIES  # the slots S_* of kernels/layout.py, from popsim.tables
+N_SUMMARIES = L.N_SUMMARIES  # the slots S_* of kernels/layout.py, from popsim.model.tables
 
 # Simplified Bernoulli: a pressure difference [mmHg] of 4 v^2 for a jet of v [m/s].
 BERNOULLI_FACTOR = 4.0

@@ -8,7 +8,7 @@
 ``import popsim`` is light: the Numba kernels, pandas and the library load when first used.
 """
 
-__version__ = "0.2.0"
+from popsim._version import __version__  # noqa: E402,F401
 
 import importlib.util as _util  # noqa: E402
 import pathlib as _pathlib  # noqa: E402
@@ -28,7 +28,7 @@ __all__ = ["InputError", "SimulationResult", "cohort", "read", "simulate", "swee
 
 def __getattr__(name):
     if name in ("simulate", "SimulationResult"):
-        from popsim import simulation
+        from popsim.patient import simulate as simulation
         return getattr(simulation, name)
     if name in ("cohort", "sweep", "read"):
         from popsim import api

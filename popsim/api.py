@@ -16,15 +16,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from popsim.virtual_cohort import (
+from popsim.virtual_cohort.members import (
     COHORT_ATOL, COHORT_RTOL, MAX_BEATS, STEADY_TOL, CohortRequest, set_threads,
 )
 from popsim.cohorts.spec import NOMINAL_SPEC, load_spec
-from popsim.engine import SolverSettings
+from popsim.solver import SolverSettings
 from popsim.errors import InputError
 from popsim.progress import Progress
-from popsim.reader import read
-from popsim.runner import run_to_parquet
+from popsim.io.read import read
+from popsim.virtual_cohort.run import run_to_parquet
 
 __all__ = ["cohort", "sweep", "read"]
 

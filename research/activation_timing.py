@@ -20,8 +20,8 @@ import pandas as pd  # noqa: E402
 from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec  # noqa: E402
 from popsim import simulate  # noqa: E402
-from popsim.virtual_cohort import CohortRequest  # noqa: E402
-from popsim.runner import run_to_parquet  # noqa: E402
+from popsim.virtual_cohort.members import CohortRequest  # noqa: E402
+from popsim.virtual_cohort.run import run_to_parquet  # noqa: E402
 
 FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
 RATES = (50, 60, 70, 80, 90, 100, 110)

@@ -83,8 +83,8 @@ import numba
 import numpy as np
 numba.set_num_threads(1)
 from popsim.kernels import layout as L
-from popsim.engine import SolverSettings, run_cohort
-from popsim.model import patient_vector
+from popsim.solver import SolverSettings, run_cohort
+from popsim.model.cases import patient_vector
 settings = SolverSettings(rtol=1e-5, atol=1e-7)
 result = {}
 for valve in ("M1", "M2", "M3"):

@@ -23,9 +23,9 @@ import numpy as np
 from popsim.kernels import layout as L
 from rosenbrock import rosenbrock_beats, tableau_args  # research/rosenbrock.py, beside this
 from popsim.bench.comparison import state_error
-from popsim.engine import SolverSettings, run_cohort
-from popsim.model import CASES
-from popsim.parameters import PARAMETER_INDEX, default_vector
+from popsim.solver import SolverSettings, run_cohort
+from popsim.model.cases import CASES
+from popsim.model.parameters import PARAMETER_INDEX, default_vector
 
 BEATS = 10
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)

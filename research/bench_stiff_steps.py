@@ -32,9 +32,9 @@ from bench_rosenbrock import case_vector, matched_time, rosenbrock_run  # beside
 from rkc import rkc_beats  # research/rkc.py, beside this
 from rodas import rodas_beats, tableau_args as rodas_args  # research/rodas.py
 from popsim.bench.comparison import state_error
-from popsim.engine import SolverSettings, run_cohort
+from popsim.solver import SolverSettings, run_cohort
 from popsim.kernels import layout as L
-from popsim.virtual_cohort import CohortRequest, sample_members
+from popsim.virtual_cohort.members import CohortRequest, sample_members
 
 BEATS = 10
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)

@@ -26,8 +26,8 @@ from numba import njit
 
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants_py
-from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
-from popsim.model import patient_vector
+from popsim.solver import SolverSettings, run_cohort, run_member_with_waveform
+from popsim.model.cases import patient_vector
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from bench_core import _rhs_loop  # noqa: E402  the right-hand side on recorded states

@@ -24,8 +24,8 @@ from popsim.kernels.constants import member_constants_py
 from popsim.bench.scipy_solver import rhs_vector
 from popsim.bench.comparison import popsim_final_state, state_error, time_popsim
 from popsim.bench.scipy_solver import scipy_member
-from popsim.engine import SolverSettings, run_member_with_waveform
-from popsim.model import patient_vector
+from popsim.solver import SolverSettings, run_member_with_waveform
+from popsim.model.cases import patient_vector
 
 BEATS = 10
 

@@ -12,11 +12,11 @@ import pytest
 from helpers import run_popsim
 from SALib.test_functions import Ishigami
 
-from popsim.analysis import describe
-from popsim.virtual_cohort import CohortRequest
-from popsim.echo import GORLIN_CONSTANT, grade_of
-from popsim.runner import run_to_parquet
-from popsim.sensitivity import sobol_indices
+from popsim.analysis.summaries import describe
+from popsim.virtual_cohort.members import CohortRequest
+from popsim.patient.echo import GORLIN_CONSTANT, grade_of
+from popsim.virtual_cohort.run import run_to_parquet
+from popsim.analysis.sobol import sobol_indices
 
 
 

@@ -14,7 +14,7 @@ import pytest
 from helpers import ROOT, run_cli
 
 import popsim
-from popsim.columns import (
+from popsim.io.columns import (
     GRADE_CATEGORIES, STATUS_CATEGORIES, categorical_columns, cohort_columns,
     column_dictionary,
 )
@@ -37,7 +37,7 @@ def swept():
 def test_column_dictionary_is_current():
     path = ROOT / "docs" / "columns.md"
     assert path.read_text() == column_dictionary(), \
-        "docs/columns.md is stale: python -m popsim.columns > docs/columns.md"
+        "docs/columns.md is stale: python -m popsim.io.columns > docs/columns.md"
 
 
 def test_every_column_is_declared_once_with_its_unit_on_the_field(graded):
@@ -76,7 +76,7 @@ def test_angles_are_degrees_or_say_their_unit(graded):
             assert unit == "deg" or name.endswith("_rad"), (name, unit)
     assert "initial_state_theta_ao_rad" in frame and "start_theta_ao" not in frame
     starts = [c for c in frame if c.startswith("initial_state_")]
-    assert starts and all(c not in popsim.parameters.PARAMETERS for c in starts)
+    assert starts and all(c not in popsim.model.parameters.PARAMETERS for c in starts)
 
 
 def test_provenance_names_the_libraries_the_cpu_and_the_commit(graded):
@@ -92,8 +92,8 @@ def test_provenance_names_the_libraries_the_cpu_and_the_commit(graded):
 
 
 def test_api_names_are_functions_whatever_was_imported():
-    import popsim.virtual_cohort  # noqa: F401  (a submodule must not shadow popsim.cohort)
-    import popsim.reader  # noqa: F401
+    import popsim.virtual_cohort.members  # noqa: F401  (a submodule must not shadow popsim.cohort)
+    import popsim.io.read  # noqa: F401
     assert callable(popsim.cohort) and callable(popsim.sweep) and callable(popsim.read)
 
 

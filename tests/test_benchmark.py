@@ -6,7 +6,7 @@ import pytest
 from popsim.kernels import layout as L
 from popsim.bench.comparison import matched_accuracy, popsim_final_state, state_error
 from popsim.bench.scipy_solver import scipy_member
-from popsim.model import patient_vector
+from popsim.model.cases import patient_vector
 
 
 @pytest.mark.parametrize("code, case", [(L.M1, 3), (L.M3, 3)])

@@ -10,7 +10,7 @@ import pytest
 from helpers import run_cli
 
 import popsim
-from popsim.analysis import describe
+from popsim.analysis.summaries import describe
 from popsim.calibration.observables import OBSERVABLE_INDEX
 from popsim.calibration.patient import (
     Measurement, Patient, PatientModel, parse_patient, posterior_members, sample_posterior,
@@ -21,7 +21,7 @@ from popsim.calibration.weights import maximum_entropy_weights
 from popsim.calibration.whatif import Scenario, predict
 from popsim.cohorts.spec import DEFAULT_SPEC, load_spec
 from popsim.errors import InputError
-from popsim.results import chunk_table
+from popsim.virtual_cohort.rows import chunk_table
 
 TOY_TARGETS = """
 [population]

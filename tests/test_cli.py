@@ -8,7 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import run_popsim
 
-from popsim.tables import COUNTER_NAMES, SUMMARY_NAMES
+from popsim.model.tables import COUNTER_NAMES, SUMMARY_NAMES
 
 
 popsim = run_popsim
@@ -102,7 +102,7 @@ def popsim_version():
 
 
 def test_parameters_lists_every_parameter_with_unit_range_and_source():
-    from popsim.parameters import PARAMETER_TABLE
+    from popsim.model.parameters import PARAMETER_TABLE
     run = popsim("parameters", "--json")
     assert run.returncode == 0, run.stderr
     rows = json.loads(run.stdout)

@@ -18,12 +18,12 @@ from popsim.kernels.summary import (
     opening_surge_period,
 )
 from popsim import simulate
-from popsim.body import body_surface_area, complete_body
+from popsim.model.body import body_surface_area, complete_body
 from popsim.cohorts.spec import NOMINAL_SPEC, load_spec
-from popsim.virtual_cohort import CohortRequest
-from popsim.echo import FLOW_GRADIENT_CLASSES, flow_gradient_class
-from popsim.parameters import PARAMETER_INDEX, default_vector
-from popsim.runner import run_to_parquet
+from popsim.virtual_cohort.members import CohortRequest
+from popsim.patient.echo import FLOW_GRADIENT_CLASSES, flow_gradient_class
+from popsim.model.parameters import PARAMETER_INDEX, default_vector
+from popsim.virtual_cohort.run import run_to_parquet
 
 # ------------------------------------------------------------------ the rule on synthetic traces
 

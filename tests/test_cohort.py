@@ -18,18 +18,18 @@ from helpers import run_popsim
 from popsim.cohorts.sampler import sample
 from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spec
 from popsim.kernels import layout as L
-from popsim.virtual_cohort import (
+from popsim.virtual_cohort.members import (
     MIN_PILOTS, QUADRATIC_MIN_PILOTS, CohortRequest, build_members, circulating_volume,
     design_matrix, pilot_count, run_chunk, start_volume,
 )
-from popsim.engine import run_cohort
+from popsim.solver import run_cohort
 from popsim.errors import InputError
-from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, default_vector
-from popsim.results import chunk_table
-from popsim.runner import run_to_parquet
-from popsim.body import BODY_SIZE_NAMES
-from popsim.echo import ECHO_COLUMNS, FLOW_GRADIENT_CLASSES
-from popsim.tables import SUMMARY_NAMES
+from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES, default_vector
+from popsim.virtual_cohort.rows import chunk_table
+from popsim.virtual_cohort.run import run_to_parquet
+from popsim.model.body import BODY_SIZE_NAMES
+from popsim.patient.echo import ECHO_COLUMNS, FLOW_GRADIENT_CLASSES
+from popsim.model.tables import SUMMARY_NAMES
 
 
 
@@ -116,7 +116,7 @@ def test_resume_refuses_a_different_request(tmp_path):
     out = tmp_path / "x.parquet"
     parts = out.with_name(out.name + ".parts")
     store_request = CohortRequest(n=4, grade="mild", chunk_size=2, seed=1, valve="M1")
-    from popsim.results import ChunkStore
+    from popsim.virtual_cohort.rows import ChunkStore
     ChunkStore(out, store_request, resume=False)
     assert parts.exists()
     other = CohortRequest(n=4, grade="mild", chunk_size=2, seed=2, valve="M1")
@@ -383,7 +383,7 @@ def test_on_a_gpu_the_next_chunk_is_launched_before_the_last_one_is_collected(mo
     the rows still come back chunk by chunk, in order, each reported once."""
     import types
 
-    import popsim.virtual_cohort as virtual_cohort
+    import popsim.virtual_cohort.members as virtual_cohort
 
     events = []
 
@@ -413,8 +413,8 @@ def test_on_a_gpu_the_next_chunk_is_launched_before_the_last_one_is_collected(mo
 def test_compiling_the_kernels_is_said_once_with_its_time(monkeypatch):
     """A compile that outlasts COMPILE_NOTICE_AFTER_S is announced, then timed; kernels this
     process has already are not compiled again and nothing is said."""
-    import popsim.engine as engine
-    from popsim.engine import SolverSettings, compile_kernels
+    import popsim.solver as engine
+    from popsim.solver import SolverSettings, compile_kernels
 
     compile_kernels(SolverSettings())  # compiled or loaded from the disk cache, once
     said = []

@@ -18,14 +18,14 @@ from helpers import run_popsim
 
 distributed = pytest.importorskip("distributed")  # CI installs it: popsim[test] includes dask
 
-from popsim.analysis import read_results  # noqa: E402
-from popsim.virtual_cohort import CohortRequest  # noqa: E402
+from popsim.analysis.summaries import read_results  # noqa: E402
+from popsim.virtual_cohort.members import CohortRequest  # noqa: E402
 from popsim.progress import Progress  # noqa: E402
-from popsim.dask_worker import warm_kernels, worker_stats  # noqa: E402
-from popsim.distributed import run_on_dask  # noqa: E402
+from popsim.cluster.worker import warm_kernels, worker_stats  # noqa: E402
+from popsim.cluster.client import run_on_dask  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
-from popsim.member import simulate_member_row  # noqa: E402
-from popsim.runner import run_to_parquet  # noqa: E402
+from popsim.virtual_cohort.member import simulate_member_row  # noqa: E402
+from popsim.virtual_cohort.run import run_to_parquet  # noqa: E402
 
 # M1 with few beats: the fastest members (the kill test uses M3, whose partitions take long
 # enough to be running when the worker dies)

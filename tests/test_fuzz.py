@@ -29,9 +29,9 @@ from popsim.calibration.patient import parse_patient
 from popsim.calibration.targets import parse_targets, shipped_targets
 from popsim.cohorts.grades import GRADES
 from popsim.cohorts.spec import DEFAULT_SPEC, parse_spec
-from popsim.virtual_cohort import CohortRequest, sample_members
+from popsim.virtual_cohort.members import CohortRequest, sample_members
 from popsim.errors import InputError
-from popsim.parameters import PARAMETER_NAMES, PARAMETERS
+from popsim.model.parameters import PARAMETER_NAMES, PARAMETERS
 
 JUNK_TEXT = st.sampled_from(["", " ", "x", "nan", "inf", "-inf", "1e309", "0x10", "1_0", "1,5",
                              "--", "🫀", "1e-400", "True"])

@@ -8,8 +8,8 @@ import pytest
 from popsim.kernels import layout as L
 from popsim.kernels.events import RELEASE_HYSTERESIS
 from popsim import simulate
-from popsim.engine import SolverSettings, run_cohort
-from popsim.model import patient_vector
+from popsim.solver import SolverSettings, run_cohort
+from popsim.model.cases import patient_vector
 
 
 @pytest.mark.parametrize("model", ["M1", "M2", "M3"])

@@ -32,10 +32,12 @@ def test_the_wheel_installs_one_top_level_package(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     top = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
     assert top == {"popsim"}
-    for needed in ("popsim/cli.py", "popsim/__main__.py", "popsim/virtual_cohort.py",
+    for needed in ("popsim/cli.py", "popsim/__main__.py", "popsim/virtual_cohort/members.py",
                    "popsim/kernels/rhs.py", "popsim/kernels/layout.py",
                    "popsim/cohorts/adult_aortic_stenosis.toml", "popsim/cohorts/spec.py",
-                   "popsim/bench/comparison.py", "popsim/tables.py", "popsim/valve_models.py",
+                   "popsim/bench/comparison.py", "popsim/model/tables.py",
+                   "popsim/model/valve_models.py", "popsim/virtual_cohort/members.py",
+                   "popsim/io/guard.py", "popsim/analysis/sobol.py", "popsim/_version.py",
                    "popsim/calibration/patient.py",
                    "popsim/cohorts/wide_adult_aortic_stenosis.toml",
                    "popsim/cohorts/targets/seas_low_gradient_severe.toml"):
@@ -55,9 +57,10 @@ def test_imports_point_down_the_layers_only(unpacked):
     assert "0 broken" in run.stdout
 
 
-LIGHT = ["popsim", "popsim.errors", "popsim.tables", "popsim.parameters", "popsim.valve_models",
-         "popsim.model", "popsim.body", "popsim.cohorts.grades", "popsim.cohorts.spec",
-         "popsim.cohorts.sampler"]
+LIGHT = ["popsim", "popsim.errors", "popsim.model.tables", "popsim.model.parameters",
+         "popsim.model.valve_models", "popsim.model.cases", "popsim.model.body",
+         "popsim.model.clinical", "popsim.model.defaults", "popsim.cohorts.grades",
+         "popsim.cohorts.spec", "popsim.cohorts.sampler"]
 
 
 @pytest.mark.parametrize("module", LIGHT)

@@ -7,8 +7,8 @@ import pytest
 
 from popsim.kernels import layout
 from popsim.errors import InputError
-from popsim.model import CASES, patient_vector, set_aortic_opening
-from popsim.parameters import (
+from popsim.model.cases import CASES, patient_vector, set_aortic_opening
+from popsim.model.parameters import (
     PARAMETER_INDEX, PARAMETER_TABLE, PARAMETERS, check_vector, default_vector,
 )
 

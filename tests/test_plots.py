@@ -1,5 +1,5 @@
-"""Figures (popsim.plots): what each one draws, read back from the matplotlib artists, on small
-synthetic tables (no simulation) and on one simulated beat per valve model."""
+"""Figures (popsim.plots.figures): what each one draws, read back from the matplotlib
+artists, on small synthetic tables (no simulation) and on one simulated beat per valve model."""
 
 import numpy as np
 import pandas as pd
@@ -8,10 +8,10 @@ from matplotlib.collections import PolyCollection
 from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 
-from popsim import plots
+from popsim.plots import figures as plots
 from popsim.cohorts.grades import GRADES
 from popsim.errors import InputError
-from popsim.parameters import PARAMETERS
+from popsim.model.parameters import PARAMETERS
 
 SWEEP_AREAS = [round(0.4 + 0.1 * i, 1) for i in range(17)]
 
@@ -286,7 +286,7 @@ def test_waveforms_one_colour_per_quantity():
 
 @pytest.fixture(scope="module")
 def simulated_beats():
-    from popsim.simulation import simulate
+    from popsim.patient.simulate import simulate
     return {valve: simulate(valve=valve, case=3, waveform=True).waveform
             for valve in ("M1", "M3")}
 

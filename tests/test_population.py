@@ -16,8 +16,8 @@ from popsim.cohorts.copula import normal_quantile, truncated_cdf, truncated_quan
 from popsim.cohorts.sampler import correlated_uniforms, sample
 from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spec
 from popsim.errors import InputError
-from popsim.parameters import PARAMETER_INDEX, default_vector
-from popsim.virtual_cohort import CohortRequest, sample_members
+from popsim.model.parameters import PARAMETER_INDEX, default_vector
+from popsim.virtual_cohort.members import CohortRequest, sample_members
 
 CORRELATED = """
 [[correlations]]
@@ -399,7 +399,7 @@ def test_rows_of_the_default_are_the_models(default_severe):
     --member, give their rows exactly."""
     import json
     import popsim
-    from popsim.tables import SUMMARY_NAMES
+    from popsim.model.tables import SUMMARY_NAMES
     frame = popsim.read(default_severe)
     for index in np.random.default_rng(5).choice(len(frame), 2, replace=False):
         code, out, err = run_cli(["simulate", "--member", f"{default_severe}:{index}",

@@ -18,11 +18,11 @@ import pytest
 from helpers import run_cli
 
 from popsim.cohorts.spec import parse_spec
-from popsim.virtual_cohort import CohortRequest, build_members, sample_members
+from popsim.virtual_cohort.members import CohortRequest, build_members, sample_members
 from popsim.errors import InputError, PopsimWarning
-from popsim.outputs import OutputLock, check_unlocked, lock_path
-from popsim.results import parts_directory
-from popsim.runner import run_to_parquet
+from popsim.io.guard import OutputLock, check_unlocked, lock_path
+from popsim.virtual_cohort.rows import parts_directory
+from popsim.virtual_cohort.run import run_to_parquet
 
 
 def refused(tmp_path, *args):
@@ -141,10 +141,10 @@ def test_a_nominal_patient_that_fails_leaves_its_members_to_fail_on_their_own(tm
 
 @pytest.mark.parametrize("name, value", [("p_start", -1e4), ("lv_p0", -500.0)])
 def test_impossible_states_fail_their_member_with_the_reason(name, value):
-    from popsim.engine import run_cohort
-    from popsim.parameters import PARAMETER_INDEX, default_vector
-    from popsim.engine import SolverSettings, status_detail
-    from popsim.valve_models import valve_model_code
+    from popsim.solver import run_cohort
+    from popsim.model.parameters import PARAMETER_INDEX, default_vector
+    from popsim.solver import SolverSettings, status_detail
+    from popsim.model.valve_models import valve_model_code
     vector = default_vector()
     vector[PARAMETER_INDEX[name]] = value
     out = run_cohort(vector[:, None], valve_model_code("M3"), SolverSettings(), 3, 3, 0.0)
@@ -203,7 +203,7 @@ def interrupted_run(tmp_path, chunks_kept):
     whole = pd.read_parquet(out)
     parts = parts_directory(out)
     parts.mkdir()
-    from popsim.results import ChunkStore
+    from popsim.virtual_cohort.rows import ChunkStore
     ChunkStore(out, request, resume=True)  # writes the manifest
     for index in range(chunks_kept):
         lo, hi = 2 * index, 2 * index + 2
@@ -277,12 +277,12 @@ def test_sampling_refuses_before_the_starts_are_computed():
 
 
 def test_an_unexpected_error_is_one_line_with_the_traceback_on_ask(tmp_path, monkeypatch):
-    import popsim.analysis
+    import popsim.analysis.summaries
     run_to_parquet(CohortRequest(**STEADY), tmp_path / "c.parquet")
 
     def broken(*args, **kwargs):
         raise ZeroDivisionError("a bug")
-    monkeypatch.setattr(popsim.analysis, "describe", broken)
+    monkeypatch.setattr(popsim.analysis.summaries, "describe", broken)
     code, _, err = run_cli(["analyze", "c.parquet"], cwd=tmp_path)
     assert code == 1 and err.strip().count("\n") == 0
     assert "internal error, ZeroDivisionError: a bug" in err and "POPSIM_DEBUG=1" in err
@@ -307,7 +307,7 @@ def test_build_members_is_sample_then_start():
 
 
 def test_popsim_parameters_lists_every_name_an_error_points_to(tmp_path):
-    from popsim.parameters import PARAMETER_TABLE
+    from popsim.model.parameters import PARAMETER_TABLE
     code, out, _ = run_cli(["parameters", "--json"], cwd=tmp_path)
     assert code == 0
     listed = [row["name"] for row in json.loads(out)]
@@ -453,7 +453,7 @@ def test_damaged_metadata_is_named_and_the_data_still_read(tmp_path, small_sever
 def test_a_member_files_settings_are_checked_as_a_new_requests(tmp_path, small_severe_cohort):
     """A cohort file whose request says max_steps_per_beat = 1e30: simulate --member refuses
     it in one line naming the setting and its range (issue 27, row 19)."""
-    from popsim.engine import SolverSettings
+    from popsim.solver import SolverSettings
 
     def huge(meta):
         request = json.loads(meta[b"popsim.request"])
@@ -505,7 +505,7 @@ def test_long_file_names_work_up_to_the_limit_and_are_refused_past_it(tmp_path,
     """The temporary name is cut to fit, so any name that leaves room for NAME.lock (and a
     cohort's NAME.parts) is written; a longer one is refused up front, naming the limit
     (issue 27, row 11)."""
-    from popsim.outputs import name_max
+    from popsim.io.guard import name_max
     limit = name_max(tmp_path)
     longest = "E" * (limit - len(".lock") - len(".csv")) + ".csv"
     code, _, err = run_cli(["export", small_severe_cohort, "--out", longest], cwd=tmp_path)
@@ -522,7 +522,7 @@ def test_a_parameter_fixed_by_set_is_not_varied_by_sensitivity(tmp_path):
     """sensitivity --set NAME=VALUE leaves NAME out of the Saltelli design; asking to vary it
     too is refused in one line (issue 27, row 6)."""
     from popsim.cohorts.spec import load_spec
-    from popsim.sensitivity import problem_from_spec
+    from popsim.analysis.sobol import problem_from_spec
 
     spec = load_spec(None)
     assert "heart_period" in problem_from_spec(spec)["names"]
@@ -555,8 +555,8 @@ def test_a_group_without_weight_is_reported_and_bad_weights_refused(tmp_path,
                                                                     small_severe_cohort):
     """Weight 0 for a whole group: analyze, plot and the API say so instead of failing;
     a negative, NaN or infinite weight is refused in one line (issue 27, row 2)."""
-    from popsim.analysis import describe
-    from popsim.statistics import weighted_quantiles
+    from popsim.analysis.summaries import describe
+    from popsim.analysis.statistics import weighted_quantiles
 
     assert np.isnan(weighted_quantiles([1.0, 2.0], [0.0, 0.0], [0.5])).all()
     _weighted_copy(small_severe_cohort, tmp_path / "z.parquet", np.zeros(24))
@@ -626,11 +626,11 @@ def test_a_signal_ends_a_long_kernel_call_at_once_with_130(tmp_path, signum):
 
 def test_every_command_reports_an_interrupt_with_130(tmp_path, monkeypatch):
     # typer hands a KeyboardInterrupt back as the exit code 130 instead of raising it
-    import popsim.simulation
+    import popsim.patient.simulate
 
     def interrupted(**_):
         raise KeyboardInterrupt
-    monkeypatch.setattr(popsim.simulation, "simulate", interrupted)
+    monkeypatch.setattr(popsim.patient.simulate, "simulate", interrupted)
     code, _, err = run_cli(["simulate", "--case", "2"], cwd=tmp_path)
     assert code == 130 and err.strip() == "popsim: error: interrupted"
 
@@ -638,7 +638,7 @@ def test_every_command_reports_an_interrupt_with_130(tmp_path, monkeypatch):
 def test_a_kernel_call_off_the_main_thread_runs_there(monkeypatch):
     import threading
 
-    from popsim.engine import call_interruptibly
+    from popsim.solver import call_interruptibly
     seen = []
     worker = threading.Thread(target=lambda: seen.append(
         call_interruptibly(lambda: threading.current_thread().name)))

@@ -8,11 +8,11 @@ import pytest
 from helpers import ROOT
 
 from popsim.bench.comparison import state_error
-from popsim.engine import SolverSettings, run_cohort
+from popsim.solver import SolverSettings, run_cohort
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants
-from popsim.model import CASES
-from popsim.parameters import PARAMETER_INDEX, default_vector
+from popsim.model.cases import CASES
+from popsim.model.parameters import PARAMETER_INDEX, default_vector
 
 sys.path.insert(0, str(ROOT / "research"))  # an experiment, outside the package
 from rkc import rkc_beats  # noqa: E402

@@ -9,8 +9,8 @@ from helpers import ROOT
 
 from popsim.kernels import layout as L
 from popsim.bench.comparison import state_error
-from popsim.engine import SolverSettings, run_member_with_waveform
-from popsim.parameters import default_vector
+from popsim.solver import SolverSettings, run_member_with_waveform
+from popsim.model.parameters import default_vector
 
 sys.path.insert(0, str(ROOT / "research"))  # an experiment, outside the package
 from rosenbrock import ROS34PW2, rosenbrock_beats, tableau_args  # noqa: E402

@@ -1,5 +1,5 @@
-"""Each named quantity is declared once (popsim.tables, popsim.parameters,
-popsim.valve_models) and everything else derives from it: the kernels' indices, the Parquet
+"""Each named quantity is declared once (popsim.model.tables, popsim.model.parameters,
+popsim.model.valve_models) and everything else derives from it: the kernels' indices, the Parquet
 units, the status columns, the valve models' capabilities."""
 
 import os
@@ -9,12 +9,12 @@ import textwrap
 
 import pytest
 
-from popsim import tables
-from popsim.engine import status_detail, status_name
+from popsim.model import tables
+from popsim.solver import status_detail, status_name
 from popsim.kernels import layout as L
-from popsim.parameters import PARAMETER_TABLE
-from popsim.columns import column_units, initial_state_column
-from popsim.valve_models import VALVE_MODEL_TABLE, ValveModel, valve_model, valve_model_code
+from popsim.model.parameters import PARAMETER_TABLE
+from popsim.io.columns import column_units, initial_state_column
+from popsim.model.valve_models import VALVE_MODEL_TABLE, ValveModel, valve_model, valve_model_code
 from popsim.errors import InputError
 
 
@@ -89,7 +89,7 @@ def test_an_inconsistent_valve_model_is_refused(fields, message):
 
 TOY_MODEL = textwrap.dedent("""
     import math
-    import popsim.valve_models as vm
+    import popsim.model.valve_models as vm
     # a fourth model in one row: M2's leaflet dynamics (force coefficient Kp) with M3's nozzle law
     vm.VALVE_MODEL_TABLE += (vm.ValveModel(
         "M4", "Kp leaflets, nozzle flow", "test", has_leaflets=True, flow_law="nozzle",
@@ -123,10 +123,18 @@ def test_a_fourth_valve_model_is_one_table_row(tmp_path):
 def test_a_valve_code_outside_the_table_is_refused_before_the_kernels():
     import numpy as np
 
-    from popsim.engine import SolverSettings, run_cohort
-    from popsim.parameters import default_vector
+    from popsim.solver import SolverSettings, run_cohort
+    from popsim.model.parameters import default_vector
     for code in (len(VALVE_MODEL_TABLE), -1, 1.0):
         with pytest.raises(ValueError, match="valve_code"):
             run_cohort(default_vector()[:, None], code, SolverSettings(), 2, 2, 0.0)
     assert np.isfinite(run_cohort(default_vector()[:, None], L.M1, SolverSettings(), 2, 2,
                                   0.0)["summaries"][0, L.S_STROKE_VOLUME_ML])
+
+
+def test_the_light_defaults_name_the_kernels_methods():
+    """The command line takes its choices from popsim.model.defaults (no numba): the method
+    names there are the method table's (kernels/tableaus.py), in its order."""
+    from popsim.kernels.tableaus import METHODS
+    from popsim.model import defaults
+    assert defaults.METHOD_NAMES == tuple(METHODS)

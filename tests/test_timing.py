@@ -10,10 +10,10 @@ import pytest
 
 from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spec
 from popsim import simulate
-from popsim.virtual_cohort import CohortRequest, build_members
+from popsim.virtual_cohort.members import CohortRequest, build_members
 from popsim.errors import InputError
-from popsim.parameters import PARAMETER_INDEX
-from popsim.runner import run_to_parquet
+from popsim.model.parameters import PARAMETER_INDEX
+from popsim.virtual_cohort.run import run_to_parquet
 
 TIMING = load_spec().timing
 

@@ -13,7 +13,7 @@ from popsim.kernels.valves import (
     PASCAL_PER_MMHG, area_ratio, bidirectional_orifice_flow, contraction_loss, expansion_loss,
     friction_length, nozzle_flow, orifice_flow,
 )
-from popsim.model import angle_of_area_ratio, area_ratio_of_angle, patient_vector
+from popsim.model.cases import angle_of_area_ratio, area_ratio_of_angle, patient_vector
 
 NORM = 1.0 / (1.0 - math.cos(math.radians(75.0))) ** 2
 

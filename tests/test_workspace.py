@@ -4,7 +4,7 @@ result does not depend on what the workspace held before."""
 import numpy as np
 import pytest
 
-from popsim.engine import SolverSettings, _tableau_args, paper_starts
+from popsim.solver import SolverSettings, _tableau_args, paper_starts
 from popsim.kernels import layout as L
 from popsim.kernels.cohort import allocate_outputs, simulate_cohort
 from popsim.kernels.constants import member_constants_py
@@ -12,8 +12,8 @@ from popsim.kernels.integrate import beat_breakpoints, fill_breakpoints
 from popsim.kernels.workspace import (
     N_BREAKPOINTS, WORKSPACE_NAMES, allocate_member_workspace, cohort_workspace,
 )
-from popsim.model import patient_vector
-from popsim.valve_models import valve_model_code
+from popsim.model.cases import patient_vector
+from popsim.model.valve_models import valve_model_code
 
 
 def reference_breakpoints(p, c):

@@ -25,10 +25,10 @@ import numpy as np
 from popsim.bench.numbalsoda_solver import numbalsoda_available, numbalsoda_member
 from popsim.bench import BEATS
 from popsim.bench.scipy_solver import scipy_member
-from popsim.engine import SolverSettings, run_cohort, run_member_with_waveform
+from popsim.solver import SolverSettings, run_cohort, run_member_with_waveform
 from popsim.kernels import layout as L
-from popsim.model import patient_vector
-from popsim.valve_models import valve_model_code
+from popsim.model.cases import patient_vector
+from popsim.model.valve_models import valve_model_code
 
 MEMBERS = (("M1", 1), ("M1", 3), ("M3", 1), ("M3", 3))
 POPSIM_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6)

@@ -26,7 +26,7 @@ from popsim.calibration.population import PopulationFit
 from popsim.cohorts.copula import cholesky_factor, normal_quantile, truncated_cdf
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, parse_spec
 from popsim.errors import InputError
-from popsim.statistics import weighted_mean_sd
+from popsim.analysis.statistics import weighted_mean_sd
 
 FAMILIES = ("normal", "lognormal")
 CORRELATION_DIGITS = 3

@@ -17,14 +17,14 @@ from popsim.calibration.iterations import Iteration, best_iteration, calibrate_d
 from popsim.calibration.observables import OBSERVABLE_INDEX
 from popsim.calibration.targets import TargetSet, load_targets
 from popsim.cohorts.spec import CohortSpec, parse_spec
-from popsim.engine import SolverSettings
+from popsim.solver import SolverSettings
 from popsim.errors import InputError
-from popsim.io import atomic_path
-from popsim.outputs import check_output_path
+from popsim.io.files import atomic_path
+from popsim.io.guard import check_output_path
 from popsim.progress import Progress
-from popsim.reader import read
-from popsim.runner import run_to_parquet
-from popsim.virtual_cohort import CohortRequest
+from popsim.io.read import read
+from popsim.virtual_cohort.run import run_to_parquet
+from popsim.virtual_cohort.members import CohortRequest
 
 MAX_ITERATIONS = 20
 

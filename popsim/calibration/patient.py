@@ -42,17 +42,17 @@ from popsim.cohorts.copula import (
 )
 from popsim.cohorts.sampler import draw_distribution, parameter_values
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, load_spec
-from popsim.echo import echo_measures
-from popsim.engine import run_cohort
+from popsim.patient.echo import echo_measures
+from popsim.solver import run_cohort
 from popsim.errors import InputError, RunFailed
-from popsim.io import with_metadata
+from popsim.io.files import with_metadata
 from popsim.kernels import layout
-from popsim.model import base_area_cm2
-from popsim.parameters import PARAMETER_INDEX, PARAMETER_TABLE, default_vector
-from popsim.results import chunk_table, output_metadata
-from popsim.tables import SUMMARY_NAMES
-from popsim.valve_models import valve_model_code
-from popsim.virtual_cohort import (
+from popsim.model.cases import base_area_cm2
+from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_TABLE, default_vector
+from popsim.virtual_cohort.rows import chunk_table, output_metadata
+from popsim.model.tables import SUMMARY_NAMES
+from popsim.model.valve_models import valve_model_code
+from popsim.virtual_cohort.members import (
     MAX_BEATS, MIN_BEATS, STEADY_TOL, CohortRequest, Members, cohort_settings, conform_starts,
     nominal_limit_cycle, rescaled_starts, set_opening_ratio,
 )
@@ -378,7 +378,7 @@ def grade_of_area(area: np.ndarray) -> np.ndarray:
 def posterior_members(model: PatientModel, posterior: Posterior, n: int,
                       seed: int = 0) -> tuple[CohortRequest, Members, dict]:
     """n posterior draws (without replacement where the chain has enough) as a cohort's
-    members, run to steady state: what popsim.results.chunk_table writes as a table."""
+    members, run to steady state: what popsim.virtual_cohort.rows.chunk_table writes as a table."""
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(posterior.samples), size=min(n, len(posterior.samples)),
                       replace=n > len(posterior.samples))

@@ -14,10 +14,10 @@ import pyarrow as pa
 from popsim.calibration.observables import observed
 from popsim.calibration.targets import TargetSet
 from popsim.calibration.weights import Weights, maximum_entropy_weights
-from popsim.columns import WEIGHT
+from popsim.io.columns import WEIGHT
 from popsim.errors import InputError
-from popsim.io import with_metadata
-from popsim.statistics import weighted_mean_sd
+from popsim.io.files import with_metadata
+from popsim.analysis.statistics import weighted_mean_sd
 
 # A target is matched where the weighted mean is within this share of the target's SD of the
 # target's mean, and the weighted SD within this share of the target's SD.

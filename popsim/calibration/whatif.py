@@ -10,18 +10,18 @@ import numpy as np
 import pandas as pd
 
 from popsim.calibration.observables import OBSERVABLE_INDEX
-from popsim.echo import echo_measures
-from popsim.engine import run_cohort
+from popsim.patient.echo import echo_measures
+from popsim.solver import run_cohort
 from popsim.errors import InputError
 from popsim.kernels import layout
-from popsim.model import base_area_cm2
-from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
-from popsim.results import default_timing
-from popsim.statistics import member_weights, weighted_quantiles
-from popsim.tables import STATES, SUMMARY_NAMES
-from popsim.columns import initial_state_column
-from popsim.valve_models import valve_model_code
-from popsim.virtual_cohort import (
+from popsim.model.cases import base_area_cm2
+from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
+from popsim.virtual_cohort.rows import default_timing
+from popsim.analysis.statistics import member_weights, weighted_quantiles
+from popsim.model.tables import STATES, SUMMARY_NAMES
+from popsim.io.columns import initial_state_column
+from popsim.model.valve_models import valve_model_code
+from popsim.virtual_cohort.members import (
     MAX_BEATS, MIN_BEATS, STEADY_TOL, cohort_settings, conform_starts, set_opening_ratio,
 )
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from popsim.virtual_cohort import (
+from popsim.virtual_cohort.members import (
     CohortRequest, Members, run_chunks, sample_members, start_members,
 )
-from popsim.outputs import RUN_SIBLINGS, OutputLock, check_parquet_target, check_unlocked
+from popsim.io.guard import RUN_SIBLINGS, OutputLock, check_parquet_target, check_unlocked
 from popsim.progress import Progress
-from popsim.results import ChunkStore, chunk_table, output_metadata
+from popsim.virtual_cohort.rows import ChunkStore, chunk_table, output_metadata
 
 
 def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:

@@ -61,7 +61,7 @@ def name_max(folder: Path) -> int:
 def check_name_length(path: Path, field: str, folder: Path, beside: tuple[str, ...]) -> None:
     """Refuse a file name that leaves no room for the names popsim writes beside it (NAME
     plus each suffix in ``beside``); its temporary names are shortened to fit
-    (popsim.io.atomic_path)."""
+    (popsim.io.files.atomic_path)."""
     longest = name_max(folder) - max(len(suffix) for suffix in beside)
     if len(os.fsencode(path.name)) > longest:
         raise InputError(field, f"a file name of at most {longest} bytes (popsim writes "

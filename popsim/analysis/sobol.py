@@ -16,15 +16,15 @@ from SALib.analyze import sobol as sobol_analyze
 from SALib.sample import sobol as sobol_sample
 
 from popsim.cohorts.spec import CohortSpec
-from popsim.body import complete_body
-from popsim.virtual_cohort import (
+from popsim.model.body import complete_body
+from popsim.virtual_cohort.members import (
     CohortRequest, Members, check_members, group_starts, run_chunk, set_activation_timing,
     set_opening, start_description,
 )
 from popsim.errors import InputError, RunFailed
-from popsim.parameters import PARAMETER_INDEX, PARAMETERS, default_vector
+from popsim.model.parameters import PARAMETER_INDEX, PARAMETERS, default_vector
 from popsim.progress import Progress
-from popsim.tables import SUMMARY_NAMES
+from popsim.model.tables import SUMMARY_NAMES
 
 OUTPUTS = ("ao_mean_gradient_mmhg", "ao_peak_velocity_m_s")
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import json
 import os
 import platform
 import subprocess
@@ -16,18 +15,8 @@ from typing import Iterator
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-import popsim
-from popsim.outputs import name_max
-from popsim.simulation import WAVEFORM_UNITS
-
-
-def _unit_of_waveform_column(name: str) -> str:
-    if name in WAVEFORM_UNITS:
-        return WAVEFORM_UNITS[name]
-    for prefix in sorted(WAVEFORM_UNITS, key=len, reverse=True):
-        if name.startswith(prefix + "_"):
-            return WAVEFORM_UNITS[prefix]
-    return ""
+from popsim._version import __version__
+from popsim.io.guard import name_max
 
 
 def provenance() -> dict[str, str]:
@@ -36,7 +25,7 @@ def provenance() -> dict[str, str]:
     import numba
     import numpy
     return {
-        "popsim_version": popsim.__version__,
+        "popsim_version": __version__,
         "git_commit": git_commit(),
         "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
         "python": platform.python_version(),
@@ -70,7 +59,7 @@ def cpu_model() -> str:
 @functools.cache
 def git_commit() -> str:
     """The commit of the clone popsim runs from ("+" if it has changes), "" for an install."""
-    source = Path(__file__).resolve().parent.parent
+    source = Path(__file__).resolve().parents[2]  # popsim/io/files.py in a clone
     if not (source / ".git").exists():
         return ""
     try:
@@ -139,20 +128,6 @@ def write_csv_atomically(table: pa.Table, path: Path) -> None:
         for f in table.schema]))
     with atomic_path(path) as tmp:
         pa_csv.write_csv(plain, tmp)
-
-
-def write_waveform(result, path: Path) -> None:
-    """The last beat of a simulation as Parquet: one row per accepted point."""
-    frame = result.waveform
-    table = pa.Table.from_pandas(frame, preserve_index=False)
-    units = {name: _unit_of_waveform_column(name) for name in frame.columns}
-    meta = {
-        "popsim.units": json.dumps(units),
-        "popsim.valve": result.valve,
-        "popsim.summary": json.dumps(result.summary),
-        **{f"popsim.{k}": v for k, v in provenance().items()},
-    }
-    write_table_atomically(with_metadata(table, meta), path)
 
 
 def with_metadata(table: pa.Table, meta: dict[str, str]) -> pa.Table:

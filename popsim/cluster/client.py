@@ -3,12 +3,11 @@
 The client samples every member (the same ``sample_members`` and ``start_members`` as a local
 run, so the rows do not depend on where or in how many pieces they run), splits them into
 partitions of ``request.chunk_size`` members and submits each partition with its slice of the
-members. A
-worker runs the same Numba kernel on it and sends the rows back as Parquet bytes; the client
-saves each partition as it completes (popsim.dataset.DatasetStore). Dask reschedules the tasks
-of a lost worker; a partition's file is named by its index and written once, by the client, so
-no row is lost or doubled. Dask is imported only here and in popsim.dask_worker, never by a
-local run: ``pip install "popsim[dask]"``.
+members. A worker runs the same Numba kernel on it and sends the rows back as Parquet bytes;
+the client saves each partition as it completes (popsim.cluster.dataset.DatasetStore). Dask
+reschedules the tasks of a lost worker; a partition's file is named by its index and written
+once, by the client, so no row is lost or doubled. Dask is imported only here and in
+popsim.cluster.worker, never by a local run: ``pip install "popsim[dask]"``.
 """
 
 from __future__ import annotations
@@ -25,12 +24,12 @@ from pathlib import Path
 from typing import Iterator
 from urllib.parse import urlsplit
 
-from popsim import __version__
-from popsim.virtual_cohort import CohortRequest, Members, start_members
+from popsim._version import __version__
+from popsim.virtual_cohort.members import CohortRequest, Members, start_members
 from popsim.progress import Progress
-from popsim.dataset import DatasetStore, check_replaceable
+from popsim.cluster.dataset import DatasetStore, check_replaceable
 from popsim.errors import InputError
-from popsim.results import output_metadata
+from popsim.virtual_cohort.rows import output_metadata
 
 SCHEDULERS = ("local", "dask")
 ADDRESS_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
@@ -115,7 +114,7 @@ def open_client(address: str | None = None, workers: int | None = None,
         return
     # Compile (or load) the kernel here first: the workers then load it from the on-disk
     # cache this machine shares with them, instead of each compiling it at once.
-    from popsim.dask_worker import warm_kernels
+    from popsim.cluster.worker import warm_kernels
     warm_kernels()
     cores = local_cores()
     workers = workers or cores
@@ -123,7 +122,7 @@ def open_client(address: str | None = None, workers: int | None = None,
                                   processes=True, dashboard_address=None,
                                   silence_logs=logging.ERROR) as cluster, \
             distributed.Client(cluster) as client:
-        from popsim.dask_worker import LeaveInterruptsToTheClient
+        from popsim.cluster.worker import LeaveInterruptsToTheClient
         client.register_plugin(LeaveInterruptsToTheClient(), name="popsim-leave-interrupts")
         yield client
 
@@ -148,7 +147,7 @@ def _warm_workers(client) -> Iterator[None]:
     its first partition; a cluster whose workers cannot even import popsim is told apart here,
     in one line. The plugin is removed after the run: the scheduler would otherwise hand it to
     every worker that joins later, whatever that worker is for."""
-    from popsim.dask_worker import WarmKernels
+    from popsim.cluster.worker import WarmKernels
     try:
         client.register_plugin(WarmKernels(), name=PLUGIN_NAME)
     except Exception as err:  # the worker's own error, whatever it is, is the reason
@@ -169,10 +168,10 @@ def _unregister(client) -> None:
 
 
 def prepare_dask_run(request: CohortRequest, out: Path, resume: bool) -> Members:
-    """popsim.runner.prepare_run for a dataset directory: every refusal before a cluster is
-    started or contacted, and before anything is created."""
-    from popsim.outputs import RUN_SIBLINGS, check_output_path, check_parquet_target
-    from popsim.runner import prepare_run
+    """popsim.virtual_cohort.run.prepare_run for a dataset directory: every refusal before a
+    cluster is started or contacted, and before anything is created."""
+    from popsim.io.guard import RUN_SIBLINGS, check_output_path, check_parquet_target
+    from popsim.virtual_cohort.run import prepare_run
     out = Path(out)
     if out.is_file():  # a dataset replaces a file only where that file is popsim's Parquet
         check_parquet_target(out, beside=RUN_SIBLINGS)
@@ -190,7 +189,7 @@ def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
     Partitions saved by an interrupted run are kept and, with ``resume=True``, not computed
     again. ``members``: those prepare_dask_run returned, if it was called first. Returns
     ``out``."""
-    from popsim.outputs import OutputLock
+    from popsim.io.guard import OutputLock
     out = Path(out)
     if members is None:
         members = prepare_dask_run(request, out, resume)
@@ -203,9 +202,9 @@ def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
 
 def _run_partitions(request: CohortRequest, members, store: DatasetStore, client,
                     progress: Progress | None, command: str | None, threads: int | None):
-    from popsim.dask_worker import Partition, code_identity, run_partition, slice_members
+    from popsim.cluster.worker import Partition, code_identity, run_partition, slice_members
 
-    from popsim.runner import chunk_bounds
+    from popsim.virtual_cohort.run import chunk_bounds
     bounds = chunk_bounds(request)
     done = store.done(bounds)
     metadata = output_metadata(request, command)

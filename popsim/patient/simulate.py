@@ -2,24 +2,28 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from popsim.kernels import layout
 from popsim.kernels.observe import N_PER_VALVE, observe_rows
-from popsim.engine import (
+from popsim.solver import (
     SolverSettings, check_beats, run_cohort, run_member_with_waveform, status_detail,
     status_name,
 )
-from popsim.virtual_cohort import COHORT_ATOL, COHORT_RTOL, MIN_BEATS, STEADY_TOL
-from popsim.echo import member_echo
+from popsim.model.defaults import COHORT_ATOL, COHORT_RTOL, MIN_BEATS, STEADY_TOL
+from popsim.patient.echo import member_echo
 from popsim.errors import InputError
-from popsim.model import patient_vector, valve_model_code
-from popsim.parameters import PARAMETER_INDEX
-from popsim.tables import COUNTER_NAMES, RHS_OUTPUT_NAMES, SUMMARY_NAMES, VALVES
+from popsim.io.files import provenance, with_metadata, write_table_atomically
+from popsim.model.cases import patient_vector, valve_model_code
+from popsim.model.parameters import PARAMETER_INDEX
+from popsim.model.tables import COUNTER_NAMES, RHS_OUTPUT_NAMES, SUMMARY_NAMES, VALVES
 
 PAPER_RTOL = 1e-4         # the paper's protocol: its tolerances and 10 beats from its start
 PAPER_ATOL = 1e-6
@@ -50,7 +54,7 @@ class SimulationResult:
 
     @cached_property
     def echo(self) -> dict:
-        """The echo columns of a cohort row (popsim.echo.ECHO_COLUMNS) for this simulation;
+        """The echo columns of a cohort row (popsim.patient.echo.ECHO_COLUMNS) for this simulation;
         the indexed ones are NaN without a body size."""
         return member_echo(self.summary, float(self.parameters[PARAMETER_INDEX["d_sinus_ao"]]),
                            self.body)
@@ -123,7 +127,7 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
 
 
 def waveform_columns() -> list[str]:
-    """The observables' columns: the right-hand-side outputs (popsim.tables.RHS_OUTPUTS), then
+    """The observables' columns: the right-hand-side outputs (popsim.model.tables.RHS_OUTPUTS), then
     per valve the nozzle law's loss terms and the jet velocity (kernels/observe.py)."""
     per_valve = ["k_contraction", "k_friction", "k_expansion", "friction_factor", "velocity"]
     assert len(per_valve) == N_PER_VALVE
@@ -155,3 +159,26 @@ def waveform_frame(wave: np.ndarray, vector: np.ndarray, code: int) -> pd.DataFr
     for v, name in enumerate(VALVES):
         frame[f"held_{name}"] = wave[:, 1 + layout.N_STATES + v].astype(np.int8)
     return pd.DataFrame(frame)
+
+
+def _unit_of_waveform_column(name: str) -> str:
+    if name in WAVEFORM_UNITS:
+        return WAVEFORM_UNITS[name]
+    for prefix in sorted(WAVEFORM_UNITS, key=len, reverse=True):
+        if name.startswith(prefix + "_"):
+            return WAVEFORM_UNITS[prefix]
+    return ""
+
+
+def write_waveform(result, path: Path) -> None:
+    """The last beat of a simulation as Parquet: one row per accepted point."""
+    frame = result.waveform
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    units = {name: _unit_of_waveform_column(name) for name in frame.columns}
+    meta = {
+        "popsim.units": json.dumps(units),
+        "popsim.valve": result.valve,
+        "popsim.summary": json.dumps(result.summary),
+        **{f"popsim.{k}": v for k, v in provenance().items()},
+    }
+    write_table_atomically(with_metadata(table, meta), path)

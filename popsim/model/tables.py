@@ -2,10 +2,11 @@
 counters and member statuses, each declared once as a table of rows (name, unit, meaning).
 
 Everything else derives from these rows: the kernels' index constants (kernels/layout.py: the
-row of ``name`` is ``PREFIX + NAME``), the Parquet columns and their units (popsim.results),
-``popsim parameters``, the waveform columns and the column dictionary (popsim.columns,
-docs/columns.md). Parameters have their own table with values, ranges and sources
-(popsim.parameters). This module is the base layer: plain Python, no numba, numpy or pandas.
+row of ``name`` is ``PREFIX + NAME``), the Parquet columns and their units
+(popsim.virtual_cohort.rows), ``popsim parameters``, the waveform columns and the column
+dictionary (popsim.io.columns, docs/columns.md). Parameters have their own table with values,
+ranges and sources (popsim.model.parameters). This module is the base layer: plain Python, no
+numba, numpy or pandas.
 """
 
 from __future__ import annotations

@@ -25,9 +25,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from distributed import WorkerPlugin, get_worker
 
-import popsim
-from popsim.virtual_cohort import CohortRequest, Members, run_chunk
-from popsim.results import chunk_table
+from popsim._version import __version__
+from popsim.virtual_cohort.members import CohortRequest, Members, run_chunk
+from popsim.virtual_cohort.rows import chunk_table
 
 # The kernel runs its own prange threads: two tasks of one worker calling it at once would
 # oversubscribe the cores (and compete for a first compile). Tasks of a worker
@@ -71,16 +71,22 @@ def _numba_threads(requested: int | None) -> int:
 
 @functools.cache
 def code_identity() -> str:
-    """What the rows depend on besides the request: popsim's sources (every module of its
-    three packages, so that none that computes or writes a row is missed) and the numerical
+    """What the rows depend on besides the request: popsim's sources (every module of popsim
+    and its subpackages, of kernels and of cohorts, so that none that computes or writes a
+    row is missed) and the numerical
     libraries' versions. Client and workers must agree, or the dataset could mix rows of
     different code."""
     digest = hashlib.sha256()
     for package in ("popsim", "popsim.kernels", "popsim.cohorts"):
         folder = Path(importlib.util.find_spec(package).origin).parent
-        for source in sorted(folder.glob("*.py")):
-            digest.update(f"{package}/{source.name}".encode() + source.read_bytes())
-    return f"popsim {popsim.__version__} (sources {digest.hexdigest()[:12]}), numba " \
+        sources = folder.rglob("*.py") if package == "popsim" else folder.glob("*.py")
+        for source in sorted(sources):  # popsim's subpackages; kernels and cohorts are flat
+            if package == "popsim" and (source.is_relative_to(folder / "kernels")
+                                        or source.is_relative_to(folder / "cohorts")):
+                continue  # installed inside popsim/: counted as their own packages below
+            name = source.relative_to(folder).as_posix()
+            digest.update(f"{package}/{name}".encode() + source.read_bytes())
+    return f"popsim {__version__} (sources {digest.hexdigest()[:12]}), numba " \
         f"{numba.__version__}, numpy {np.__version__}, pyarrow {pa.__version__}"
 
 
@@ -105,9 +111,9 @@ def run_partition(part: Partition) -> tuple[int, bytes]:
 def warm_kernels() -> None:
     """Load (from Numba's on-disk cache) or compile the cohort kernel: one member, two beats
     of M1, with the argument types of every real call, so one compile serves every request."""
-    from popsim.engine import SolverSettings, run_cohort
-    from popsim.model import VALVE_MODELS
-    from popsim.parameters import default_vector
+    from popsim.solver import SolverSettings, run_cohort
+    from popsim.model.cases import VALVE_MODELS
+    from popsim.model.parameters import default_vector
 
     with _KERNEL_LOCK:
         run_cohort(default_vector()[:, None], VALVE_MODELS["M1"], SolverSettings(), 2, 2, 1e-3)

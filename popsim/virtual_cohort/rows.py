@@ -24,20 +24,20 @@ import pyarrow.parquet as pq
 from popsim.kernels import layout
 from popsim.cohorts.spec import CohortSpec, load_spec
 from popsim.cohorts.timing import ActivationTiming
-from popsim.body import BODY_SIZE_NAMES
-from popsim.virtual_cohort import CohortRequest, Members, describe
-from popsim.columns import (
+from popsim.model.body import BODY_SIZE_NAMES
+from popsim.virtual_cohort.members import CohortRequest, Members, describe
+from popsim.io.columns import (
     EJECTION_TIME_REGRESSION, GRADE_CATEGORIES, categorical_columns, cohort_columns,
     column_index, column_units, initial_state_column,
 )
-from popsim.echo import ECHO_COLUMNS, echo_measures
-from popsim.engine import status_detail, status_name
+from popsim.patient.echo import ECHO_COLUMNS, echo_measures
+from popsim.solver import status_detail, status_name
 from popsim.errors import InputError, PopsimWarning
-from popsim.outputs import PARTS_SUFFIX
-from popsim.io import atomic_path, provenance, write_table_atomically
-from popsim.model import CASES, base_area_cm2
-from popsim.parameters import PARAMETER_INDEX, PARAMETER_NAMES
-from popsim.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
+from popsim.io.guard import PARTS_SUFFIX
+from popsim.io.files import atomic_path, provenance, write_table_atomically
+from popsim.model.cases import CASES, base_area_cm2
+from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES
+from popsim.model.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
 
 MANIFEST = "manifest.json"
 
@@ -89,7 +89,7 @@ def column_array(name: str, values, categories: dict[str, tuple[str, ...]]) -> p
 
 
 def with_field_metadata(table: pa.Table) -> pa.Table:
-    """Each field's unit and meaning (popsim.columns) as field metadata."""
+    """Each field's unit and meaning (popsim.io.columns) as field metadata."""
     index = column_index()
     fields = [field.with_metadata({"unit": index[field.name].unit,
                                    "meaning": index[field.name].meaning})
@@ -99,7 +99,7 @@ def with_field_metadata(table: pa.Table) -> pa.Table:
 
 def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
                 out: dict) -> pa.Table:
-    """One chunk's rows in the order of popsim.columns: identity, body size, every parameter,
+    """One chunk's rows in the order of popsim.io.columns: identity, body size, every parameter,
     the initial state, every summary, the counters and the clinical measures."""
     codes = out["status"]
     columns = {
@@ -130,7 +130,7 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
     columns[EJECTION_TIME_REGRESSION] = reference_timing(request.spec).ejection_time_s(
         members.params[PARAMETER_INDEX["heart_period"], lo:hi], members.male[lo:hi])
     order = [column.name for column in cohort_columns()]
-    assert list(columns) == order, "chunk_table's columns differ from popsim.columns"
+    assert list(columns) == order, "chunk_table's columns differ from popsim.io.columns"
     categories = {**categorical_columns(), "grade": group_categories(request)}
     table = pa.table({name: column_array(name, values, categories)
                       for name, values in columns.items()})
@@ -145,7 +145,7 @@ class ChunkStore:
     """The ``OUT.parts/`` directory of a run in progress."""
 
     # What OUT becomes: "file" (this store: one Parquet file) or "dataset" (the Dask run's
-    # directory, popsim.dataset). Recorded in the manifest only when not "file", so a local
+    # directory, popsim.cluster.dataset). Recorded in the manifest only when not "file", so a local
     # manifest reads as before; a resume by the other kind of run is refused by name.
     layout = "file"
     pattern = "chunk-*.parquet"

@@ -12,9 +12,9 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from popsim.columns import categorical_columns, column_units
+from popsim.io.columns import categorical_columns, column_units
 from popsim.errors import InputError, PopsimWarning
-from popsim.outputs import check_arrow_name
+from popsim.io.guard import check_arrow_name
 
 METADATA_PREFIX = b"popsim."
 JSON_METADATA = ("units", "request")  # metadata entries that hold JSON

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from popsim.parameters import Parameter
+from popsim.model.parameters import Parameter
 
 BODY_SIZE_TABLE: tuple[Parameter, ...] = (
     Parameter("height_cm", float("nan"), "cm", "drawn by the cohort definition", "body height",

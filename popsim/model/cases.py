@@ -9,8 +9,8 @@ import math
 import numpy as np
 
 from popsim.errors import InputError
-from popsim.parameters import PARAMETER_INDEX, PARAMETERS, check_vector, default_vector
-from popsim.valve_models import VALVE_MODEL_TABLE, valve_model_code  # noqa: F401
+from popsim.model.parameters import PARAMETER_INDEX, PARAMETERS, check_vector, default_vector
+from popsim.model.valve_models import VALVE_MODEL_TABLE, valve_model_code  # noqa: F401
 
 # The kernels' code of each valve model, by name.
 VALVE_MODELS = {model.name: code for code, model in enumerate(VALVE_MODEL_TABLE)}
@@ -82,7 +82,7 @@ def patient_vector(case: int = 1, area_cm2: float | None = None,
     for name, value in (overrides or {}).items():
         if name not in PARAMETERS:
             raise InputError("set", "NAME=VALUE with NAME a parameter of "
-                             "popsim.parameters.PARAMETER_TABLE", name)
+                             "popsim.model.parameters.PARAMETER_TABLE", name)
         if name in OPENING_PARAMETERS:
             raise InputError("set", "a parameter other than " + " and ".join(
                 OPENING_PARAMETERS) + ": the aortic opening comes from --case or --area", name)

@@ -2,11 +2,11 @@
 
 While the run goes on, ``OUT.parts/`` holds ``part-NNNNNN.parquet`` files (each written to a
 temporary name and renamed, so a kill never leaves half a partition) beside the same manifest
-as a local run's chunks (popsim.results.ChunkStore), so ``--resume`` keeps what is there. At the
-end the directory gets the dataset's ``_common_metadata`` (the schema with popsim's metadata)
-and ``_metadata`` (that schema plus every partition's row groups) and is renamed to ``OUT``: a
-directory under the final name is always complete. Partition files are named by index, so the
-dataset read in file-name order lists the members in order.
+as a local run's chunks (popsim.virtual_cohort.rows.ChunkStore), so ``--resume`` keeps what is
+there. At the end the directory gets the dataset's ``_common_metadata`` (the schema with
+popsim's metadata) and ``_metadata`` (that schema plus every partition's row groups) and is
+renamed to ``OUT``: a directory under the final name is always complete. Partition files are
+named by index, so the dataset read in file-name order lists the members in order.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.errors import InputError
-from popsim.io import atomic_path
-from popsim.results import MANIFEST, ChunkStore
+from popsim.io.files import atomic_path
+from popsim.virtual_cohort.rows import MANIFEST, ChunkStore
 
 COMMON_METADATA = "_common_metadata"
 METADATA = "_metadata"

@@ -9,9 +9,9 @@ import pandas as pd
 
 from popsim.cohorts.grades import GRADES
 from popsim.errors import InputError
-from popsim.columns import WEIGHT as WEIGHT_COLUMN
-from popsim.reader import read
-from popsim.statistics import member_weights, weighted_quantiles
+from popsim.io.columns import WEIGHT as WEIGHT_COLUMN
+from popsim.io.read import read
+from popsim.analysis.statistics import member_weights, weighted_quantiles
 
 WEIGHT = WEIGHT_COLUMN.name  # a calibrated cohort's member weights
 
@@ -27,7 +27,7 @@ STATISTICS = ("n", "median", "q25", "q75", "p05", "p95")
 
 def read_results(path: str | Path, columns: list[str] | None = None,
                  field: str = "RESULTS") -> pd.DataFrame:
-    """A popsim results table (popsim.reader.read: ordered categories, units in attrs); a
+    """A popsim results table (popsim.io.read.read: ordered categories, units in attrs); a
     clear error, naming the argument ``field``, for a missing, unreadable or empty file or a
     missing column."""
     frame = read(path, field)

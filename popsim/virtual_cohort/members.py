@@ -1,7 +1,7 @@
 """Virtual cohorts: the request (CohortRequest), its members sampled from the cohort
 definition (sample_members), their starts near the limit cycle, and the chunks they run in to
-a periodic steady state (run_chunks). popsim.results builds and stores the rows and
-popsim.runner writes the file."""
+a periodic steady state (run_chunks). popsim.virtual_cohort.rows builds and stores the rows and
+popsim.virtual_cohort.run writes the file."""
 
 from __future__ import annotations
 
@@ -20,34 +20,30 @@ from popsim.cohorts.sampler import correlated_uniforms, sample, sample_body
 from popsim.cohorts.spec import CohortSpec, load_spec
 from popsim.cohorts.timing import ActivationTiming, draw_spread
 from popsim.kernels import layout
-from popsim import __version__
-from popsim.body import BODY_SIZE_NAMES
-from popsim.engine import (
+from popsim._version import __version__
+from popsim.model.body import BODY_SIZE_NAMES
+from popsim.solver import (
     BEATS_LIMIT, SolverSettings, compile_kernels, launch_cohort, run_cohort,
     run_member_with_waveform,
 )
 from popsim.errors import InputError, PopsimWarning
-from popsim.model import (
+from popsim.model.cases import (
     CASES, OPENING_PARAMETERS, angle_of_area_ratio, base_area_cm2, check_case,
 )
-from popsim.valve_models import valve_model_code
-from popsim.parameters import (
+from popsim.model.valve_models import valve_model_code
+from popsim.model.parameters import (
     PARAMETER_INDEX, PARAMETER_TABLE, PARAMETERS, default_vector,
+)
+from popsim.model.defaults import (  # noqa: F401 (the cohort's defaults, used from here)
+    CHUNK_SIZE, COHORT_ATOL, COHORT_RTOL, CUDA_CHUNK_SIZE, MAX_BEATS, MIN_BEATS,
+    START_STRATEGIES, STEADY_TOL,
 )
 from popsim.progress import Progress
 
-COHORT_RTOL = 1e-5   # beat summaries' own noise: <0.01%; at the paper's 1e-4 up to 0.5%
-COHORT_ATOL = 1e-7
-STEADY_TOL = 1e-3
-MAX_BEATS = 30
-MIN_BEATS = 2
 AREAS_LIMIT = 10_000  # opening areas of one sweep
 # Memory a member holds while a cohort runs (parameters, start, identity, body size, the
 # sampling's temporaries), with room to spare: benchmarks/results/member_memory.md.
 MEMBER_BYTES = 2048
-CHUNK_SIZE = 250
-CUDA_CHUNK_SIZE = 100_000  # a GPU keeps tens of thousands of members in flight at once
-START_STRATEGIES = ("fitted", "limit-cycle", "paper")
 NOMINAL_BEATS = 40   # beats for the nominal patient's limit cycle (the start of every member)
 PILOTS_PER_GROUP = 256     # members of a group whose limit cycles the fitted start learns from
 MIN_PILOTS = 16            # below this (groups under 4 x 16 members) the fitted start falls back
@@ -200,7 +196,7 @@ class Members:
     group: np.ndarray             # grade name or "case N" per member
     male: np.ndarray
     member_id: np.ndarray
-    body: dict[str, np.ndarray]   # popsim.body.BODY_SIZE_NAMES -> one value per member
+    body: dict[str, np.ndarray]   # popsim.model.body.BODY_SIZE_NAMES -> one value per member
 
 
 def set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,

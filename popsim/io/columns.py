@@ -1,12 +1,12 @@
 """The cohort table's columns, declared once: name, unit, meaning, kind and, for a categorical
 column, its categories in order.
 
-The Parquet writer (popsim.results) takes each field's unit and meaning from here (as field
-metadata) and encodes the categorical columns as ordered dictionaries; ``popsim.read`` and the
-column dictionary ``docs/columns.md`` (``column_dictionary``, checked by a test) derive from
-the same rows. The rows themselves come from the tables that own each quantity: parameters
-(popsim.parameters), body size (popsim.body), states, beat summaries and counters
-(popsim.tables), clinical measures (popsim.echo).
+The Parquet writer (popsim.virtual_cohort.rows) takes each field's unit and meaning from here
+(as field metadata) and encodes the categorical columns as ordered dictionaries;
+``popsim.read`` and the column dictionary ``docs/columns.md`` (``column_dictionary``, checked
+by a test) derive from the same rows. The rows themselves come from the tables that own each
+quantity: parameters (popsim.model.parameters), body size (popsim.model.body), states, beat
+summaries and counters (popsim.model.tables), clinical columns (popsim.model.clinical).
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
-from popsim.body import BODY_SIZE_TABLE
+from popsim.model.body import BODY_SIZE_TABLE
 from popsim.cohorts.grades import GRADE_SOURCE, GRADES
-from popsim.echo import ECHO_COLUMNS
-from popsim.parameters import PARAMETER_TABLE
-from popsim.tables import COUNTERS, STATES, STATUSES, SUMMARIES
-from popsim.valve_models import VALVE_MODEL_TABLE
+from popsim.model.clinical import ECHO_COLUMNS
+from popsim.model.parameters import PARAMETER_TABLE
+from popsim.model.tables import COUNTERS, STATES, STATUSES, SUMMARIES
+from popsim.model.valve_models import VALVE_MODEL_TABLE
 
 # What a column is, in the order the table holds them.
 KINDS = {
@@ -142,7 +142,7 @@ def column_dictionary() -> str:
     """The column dictionary as Markdown: docs/columns.md is this text."""
     lines = ["# Columns of a cohort or sweep table", "",
              "One row per virtual patient. Generated from popsim's tables "
-             "(`python -m popsim.columns > docs/columns.md`); a test checks that this file is "
+             "(`python -m popsim.io.columns > docs/columns.md`); a test checks that this file is "
              "current. Each Parquet field also carries its unit and meaning as field metadata "
              "(`unit`, `meaning`); `popsim.read` returns them in `frame.attrs[\"units\"]`. "
              "Categorical columns are ordered dictionaries (pandas reads them as ordered "

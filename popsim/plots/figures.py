@@ -21,12 +21,12 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from popsim.analysis import WEIGHT, grouping  # noqa: E402
+from popsim.analysis.summaries import WEIGHT, grouping  # noqa: E402
 from popsim.cohorts.grades import GRADES  # noqa: E402
-from popsim.echo import FLOW_GRADIENT_CLASSES, THRESHOLDS  # noqa: E402
+from popsim.patient.echo import FLOW_GRADIENT_CLASSES, THRESHOLDS  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
-from popsim.parameters import PARAMETERS  # noqa: E402
-from popsim.statistics import member_weights, weighted_quantiles  # noqa: E402
+from popsim.model.parameters import PARAMETERS  # noqa: E402
+from popsim.analysis.statistics import member_weights, weighted_quantiles  # noqa: E402
 
 FORMATS = (".png", ".svg", ".pdf")
 DPI = 200

@@ -2,7 +2,7 @@
 integrated through run_cohort, launch_cohort or run_member_with_waveform here (popsim's
 simulate, the cohort runner, calibration and the Dask worker call these). The kernels'
 smaller pieces are called directly where they are the subject: the waveform observer by
-popsim.simulation, the right-hand side by popsim.bench's reference solvers."""
+popsim.patient.simulate, the right-hand side by popsim.bench's reference solvers."""
 
 from __future__ import annotations
 
@@ -23,11 +23,12 @@ from popsim.kernels.summary import N_SUMMARIES
 from popsim.kernels.tableaus import METHODS
 from popsim.devices import DEVICES, cuda_unavailable
 from popsim.errors import InputError
-from popsim.tables import STATUSES
-from popsim.valve_models import VALVE_MODEL_TABLE
+from popsim.model.defaults import PAPER_ATOL, PAPER_RTOL
+from popsim.model.tables import STATUSES
+from popsim.model.valve_models import VALVE_MODEL_TABLE
 
-DEFAULT_RTOL = 1e-4   # the paper's setting
-DEFAULT_ATOL = 1e-6
+DEFAULT_RTOL = PAPER_RTOL
+DEFAULT_ATOL = PAPER_ATOL
 DEFAULT_RK4_STEP = 1e-4  # s
 MAX_STEPS_PER_BEAT = 200_000
 MAX_STEPS_PER_BEAT_LIMIT = 100_000_000  # the kernels count steps in 64-bit integers; a beat
@@ -98,7 +99,7 @@ def paper_starts(n_members: int) -> np.ndarray:
 
 
 def check_valve_code(valve_code: int) -> int:
-    """A kernel code of popsim.valve_models.VALVE_MODEL_TABLE (valve_model_code gives it)."""
+    """A kernel code of popsim.model.valve_models.VALVE_MODEL_TABLE (valve_model_code gives it)."""
     if not (isinstance(valve_code, (int, np.integer)) and
             0 <= valve_code < len(VALVE_MODEL_TABLE)):
         raise ValueError(f"valve_code must be a row of VALVE_MODEL_TABLE, 0 to "
@@ -281,7 +282,7 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
 
 
 def status_name(code: int) -> str:
-    """The row's status column of kernel status ``code`` (popsim.tables.STATUSES)."""
+    """The row's status column of kernel status ``code`` (popsim.model.tables.STATUSES)."""
     return STATUSES[int(code)].outcome
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from popsim.errors import InputError
-from popsim.tables import VALVES
+from popsim.model.tables import VALVES
 
 PAPER = "Laubscher, Liebenberg & Herbst 2022, Med. Eng. Phys. 106:103838"
 HEART = f"{PAPER}, Table heart_table_a (Bozkurt 2019; Korakianitis & Shi 2006)"

@@ -9,16 +9,16 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from popsim.body import BODY_SIZE_NAMES
-from popsim.engine import (
+from popsim.model.body import BODY_SIZE_NAMES
+from popsim.solver import (
     BEATS_LIMIT, SolverSettings, run_member_with_waveform, status_detail, status_name,
 )
 from popsim.errors import InputError
-from popsim.model import VALVE_MODELS
-from popsim.columns import initial_state_column
-from popsim.parameters import PARAMETER_NAMES, check_vector
-from popsim.simulation import SimulationResult, waveform_frame
-from popsim.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
+from popsim.model.cases import VALVE_MODELS
+from popsim.io.columns import initial_state_column
+from popsim.model.parameters import PARAMETER_NAMES, check_vector
+from popsim.patient.simulate import SimulationResult, waveform_frame
+from popsim.model.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
 
 
 def member_file(reference: str) -> Path:
