@@ -145,6 +145,7 @@ def test_the_patient_prior_carries_the_definitions_correlations():
     assert along_density > against_density
 
 
+@pytest.mark.slow
 def test_a_synthetic_patient_is_recovered_and_its_what_if_predicted():
     """A patient made by popsim (a prior draw, M1, measurements with noise): the true value of
     every parameter the data identify lies inside its 90% credible interval, the geometry the

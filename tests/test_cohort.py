@@ -84,6 +84,7 @@ def test_same_seed_same_rows_whatever_threads_and_chunks(tmp_path):
                               build_members(CohortRequest(**base)).params)
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_exactly_the_uninterrupted_rows(tmp_path):
     # 20 chunks of M3 members: seconds of work after the first two are saved, so the kill
     # lands mid-run even on a slow machine
@@ -230,6 +231,7 @@ def fitted_and_nominal():
     return out
 
 
+@pytest.mark.slow
 def test_fitted_start_is_nearer_each_members_limit_cycle():
     """On the paper's timing fractions. Under the default timing law the pulmonary sinus flow
     at a beat start lies in the ringing after the pulmonary valve closes, late in a longer
@@ -363,6 +365,7 @@ def test_design_matrix_fits_a_quadratic_exactly():
     assert np.abs(linear @ np.linalg.lstsq(linear, truth, rcond=None)[0] - truth).max() > 0.1
 
 
+@pytest.mark.slow
 def test_quadratic_fitted_start_saves_beats_on_a_large_group():
     n = 4 * QUADRATIC_MIN_PILOTS
     beats = {}

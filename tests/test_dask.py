@@ -17,6 +17,7 @@ import pytest
 from helpers import run_popsim
 
 distributed = pytest.importorskip("distributed")  # CI installs it: popsim[test] includes dask
+pytestmark = pytest.mark.slow  # a cluster of worker processes: .ci/run runs them apart
 
 from popsim.analysis.summaries import read_results  # noqa: E402
 from popsim.virtual_cohort.members import CohortRequest  # noqa: E402

@@ -110,6 +110,7 @@ TOY_MODEL = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_a_fourth_valve_model_is_one_table_row(tmp_path):
     # in its own process: the kernels fold the capabilities in when they compile, and the
     # cache directory is keyed by them (kernels/__init__.py), so M4 compiles afresh

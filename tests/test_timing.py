@@ -71,6 +71,7 @@ def test_cohort_members_get_the_law_and_a_spread_and_fixed_fractions_stay_possib
     np.testing.assert_array_equal(timed.body["height_cm"], fixed.body["height_cm"])
 
 
+@pytest.mark.slow
 def test_a_mild_cohort_ejects_as_the_regression_predicts_and_severity_prolongs_it(tmp_path):
     # on the definition the law's ejection share was calibrated and measured on
     # (docs/activation_timing.md; the fitted default ejects longer: docs/population.md)
