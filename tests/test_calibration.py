@@ -206,7 +206,7 @@ def test_a_patient_file_is_checked():
                         (("sd = 3.0", "sd = 1e-300"), "measurements.heart_rate_bpm.sd"),
                         (("heart_rate_bpm]", "pulse]"), "measurements.pulse"),
                         (("height_cm = 175.0", "height_cm = 17500.0"), "patient.height_cm"),
-                        # issue 27, row 9: ranges, units, unknown tables and keys
+                        # ranges, units, unknown tables and keys
                         (("value = 70.0", "value = 0.0"), "measurements.heart_rate_bpm.value"),
                         (("value = 70.0", "value = -70.0"), "measurements.heart_rate_bpm.value"),
                         (("sd = 3.0", 'sd = 3.0\nunit = "bpm"'),

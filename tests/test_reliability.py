@@ -595,7 +595,7 @@ def test_every_writing_command_refuses_a_held_output(tmp_path, small_severe_coho
     assert not held.exists()
 
 
-# ------------------------------------------------ interrupts (issue 27, row 1)
+# ------------------------------------------------ interrupts
 INTERRUPTED_RUN = """
 import sys
 import popsim
