@@ -26,6 +26,7 @@ from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.patient.echo import FLOW_GRADIENT_CLASSES, THRESHOLDS  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
 from popsim.model.parameters import PARAMETERS  # noqa: E402
+from popsim.model.tables import VALVE_TITLES  # noqa: E402
 from popsim.analysis.statistics import member_weights, weighted_quantiles  # noqa: E402
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -57,7 +58,6 @@ WAVE_COLORS = {
     "po": "#7f7f7f",
     "ti": "#bcbd22",
 }
-VALVE_NAMES = {"ao": "aortic", "mi": "mitral", "po": "pulmonary", "ti": "tricuspid"}
 EVENT_STYLES = {"opens": ("--", "o"), "closes": (":", "s")}  # line style, PV-loop marker
 OPEN_FRACTION = 0.01  # a valve counts as open above 1% of its area-ratio range over the beat
 # Running band of a continuous cohort: members per window, and vertices per drawn line.
@@ -420,7 +420,7 @@ def _mark_events(ax, events: dict[str, dict[str, list[float]]]) -> None:
             for at in times:
                 ax.axvline(at, color=WAVE_COLORS[valve], ls=EVENT_STYLES[kind][0], lw=0.9,
                            alpha=0.8, gid=f"{valve}-{kind}",
-                           label=f"{VALVE_NAMES[valve]} valve {kind}")
+                           label=f"{VALVE_TITLES[valve]} valve {kind}")
 
 
 def _pv_loop(ax, wave: pd.DataFrame, events) -> None:
@@ -434,7 +434,7 @@ def _pv_loop(ax, wave: pd.DataFrame, events) -> None:
             _, marker = EVENT_STYLES[kind]
             ax.plot(np.interp(times, t, wave.v_lv), np.interp(times, t, wave.p_lv), ls="none",
                     marker=marker, ms=6, color=WAVE_COLORS[valve], mfc="white", mew=1.5,
-                    gid=f"{valve}-{kind}", label=f"{VALVE_NAMES[valve]} valve {kind}")
+                    gid=f"{valve}-{kind}", label=f"{VALVE_TITLES[valve]} valve {kind}")
     ax.set_xlabel("LV volume [mL]")
     ax.set_ylabel("LV pressure [mmHg]")
     ax.set_title("LV pressure-volume loop", fontsize=10)
@@ -464,7 +464,7 @@ def waveforms(wave: pd.DataFrame, title: str) -> Figure:
                                    ("p_la", "la", "LA")), "pressure [mmHg]", events)
     _time_panel(axes[1, 0], wave, (("q_ao", "ao", "aortic valve"), ("q_mi", "mi", "mitral valve")),
                 "flow [mL/s]", events)
-    _time_panel(axes[1, 1], wave, [(f"ar_{v}", v, f"{VALVE_NAMES[v]} valve")
+    _time_panel(axes[1, 1], wave, [(f"ar_{v}", v, f"{VALVE_TITLES[v]} valve")
                                    for v in ("ao", "mi", "po", "ti")],
                 "area ratio A_r [-]", events)
     for ax in axes.flat:
