@@ -241,8 +241,46 @@ SPEC_HELP = ("Cohort definition (TOML): which parameters vary and how; default: 
              "aortic stenosis, fitted to published patient tables (cohorts/"
              "adult_aortic_stenosis.toml, docs/population.md); popsim 0.2.0's default is "
              "cohorts/nominal_adult_aortic_stenosis.toml.")
+CASE_HELP = ("Stenosis case of the paper's Table cases: 1 none, 2 moderate, 3 severe, "
+             "4 very severe, 5 critical.")
+AREA_HELP = ("Aortic opening area A_base*Ar_max in cm2, in (0, A_base] (4.79 cm2 for the "
+             "24.7 mm valve); replaces the case's stenosis.")
+PARAMETER_SET_HELP = ("default (atrial elastances 0.25/0.15 mmHg/mL, docs/MODEL.md) or "
+                      "as_printed (Table heart_table_a as printed).")
+MEMBER_HELP = ("FILE.parquet:ROW: re-simulate one member of a cohort file or Dask dataset "
+               "directory (row from 0) with its parameters, start and solver settings, to its "
+               "steady state; the other model and solver options are then ignored.")
+STEADY_HELP = (f"Run to steady state as a cohort row does (rtol {COHORT_RTOL_TEXT}, atol "
+               f"{COHORT_ATOL_TEXT} unless given; until the beat-to-beat change is below "
+               "--steady-tol, at most --max-beats) instead of the paper's protocol (--beats "
+               f"beats at rtol {PAPER_RTOL_TEXT}).")
+WAVEFORM_HELP = ("Write the last beat's pressures [mmHg], flows [mL/s], volumes [mL], angles "
+                 "[deg], area ratios, Reynolds numbers and M3 loss coefficients against time "
+                 "[s] to this Parquet file.")
+GRADE_HELP = ("Stenosis grade by aortic opening area A_base*Ar_max: none (Ar_max = 1), mild "
+              "[1.5, 2.0), moderate [1.0, 1.5), severe [0.6, 1.0), critical [0.3, 0.6) cm2, "
+              "or all (every grade, one table). Default severe.")
+COHORT_CASE_HELP = ("Instead of --grade: the paper's stenosis case for every member (drawn, "
+                    "without --spec, from the nominal definition around the paper's patient).")
+MAX_BEATS_HELP = ("Beats at most (up to 10,000); a member still above --steady-tol then is "
+                  "written with status not_converged.")
+START_HELP = ("fitted (each member's limit cycle predicted from 256 pilot members of its "
+              "group), limit-cycle (the nominal patient's periodic state, rescaled to each "
+              "member's blood volume) or paper (the paper's start).")
+COHORT_OUT_HELP = ("Output Parquet file (default GRADE.parquet, case-N.parquet or "
+                   "all.parquet); with --scheduler dask a Parquet dataset directory of that "
+                   "name. For CSV: popsim export.")
+COHORT_THREADS_HELP = ("Threads (default: all cores); with --scheduler dask, Numba threads "
+                       "per partition on each worker (default: the worker's threads).")
+ADDRESS_HELP = ("With --scheduler dask: the scheduler of an existing cluster, "
+                "tcp://HOST:PORT (default: a local cluster of --workers processes).")
+WORKERS_HELP = ("With --scheduler dask and no --address: worker processes of the local "
+                "cluster (default: one per core).")
 RTOL_HELP = "Relative tolerance of tsit5, in [1e-12, 0.1]."
 ATOL_HELP = "Absolute tolerance of tsit5, in [1e-14, 1], in each state's unit."
+COHORT_RTOL_HELP = (RTOL_HELP + f" Below the paper's {PAPER_RTOL_TEXT}, where beat summaries "
+                    "carry up to 0.5% of noise from beat to beat: more than the steady "
+                    "tolerance.")
 
 
 @command("One patient (a paper case or a cohort member): its last beat.",
@@ -251,36 +289,22 @@ ATOL_HELP = "Absolute tolerance of tsit5, in [1e-14, 1], in each state's unit."
          "popsim simulate --member severe.parquet:12 --waveform member12.parquet --json")
 def simulate(
     valve: Valve = _valve_option(),
-    case: int = _option(1, help="Stenosis case of the paper's Table cases: 1 none, 2 moderate, "
-                        "3 severe, 4 very severe, 5 critical.", panel=MODEL, metavar="1..5"),
-    area: Optional[float] = _option(None, help="Aortic opening area A_base*Ar_max in cm2, in "
-                                    "(0, A_base] (4.79 cm2 for the 24.7 mm valve); replaces "
-                                    "the case's stenosis.", panel=MODEL, metavar="CM2"),
-    parameter_set: ParameterSet = _option("default", help="default (atrial "
-                                          "elastances 0.25/0.15 mmHg/mL, docs/MODEL.md) or "
-                                          "as_printed (Table heart_table_a as printed).",
-                                          panel=MODEL),
+    case: int = _option(1, help=CASE_HELP, panel=MODEL, metavar="1..5"),
+    area: Optional[float] = _option(None, help=AREA_HELP, panel=MODEL, metavar="CM2"),
+    parameter_set: ParameterSet = _option("default", help=PARAMETER_SET_HELP, panel=MODEL),
     set_: list[str] = _set_option("Fix one model parameter (popsim parameters lists names, "
                                   "units and ranges); repeatable."),
-    member: Optional[str] = _option(None, help="FILE.parquet:ROW: re-simulate one member of a "
-                                    "cohort file or Dask dataset directory (row from 0) with "
-                                    "its parameters, start and solver settings, to its steady "
-                                    "state; the other model and solver options are then "
-                                    "ignored.", panel=MODEL, metavar="FILE:ROW"),
-    steady: bool = _flag(False, "--steady", "Run to steady state as a cohort row does (rtol "
-                         f"{COHORT_RTOL_TEXT}, atol {COHORT_ATOL_TEXT} unless given; "
-                         "until the beat-to-beat change is below --steady-tol, at most "
-                         "--max-beats) instead of the paper's protocol (--beats beats at rtol "
-                         f"{PAPER_RTOL_TEXT}).", SOLVER),
+    member: Optional[str] = _option(None, help=MEMBER_HELP, panel=MODEL, metavar="FILE:ROW"),
+    steady: bool = _flag(False, "--steady", STEADY_HELP, SOLVER),
     beats: int = _option(10, help="The paper's protocol: beats from the paper's start (2 to "
                          "10,000); the last one is summarised.", panel=SOLVER),
     steady_tol: float = _option(defaults.STEADY_TOL, help="With --steady: largest "
-                                "beat-to-beat relative "
-                                "change of the summary, in (0, 1).", panel=SOLVER),
+                                "beat-to-beat relative change of the summary, in (0, 1).",
+                                panel=SOLVER),
     max_beats: int = _option(100, help="With --steady: beats at most (2 to 10,000).",
                              panel=SOLVER),
-    method: Method = _option(defaults.METHOD_NAMES[0], help="tsit5 (adaptive Tsitouras 5/4) or rk4 "
-                             "(fixed-step classic Runge-Kutta).", panel=SOLVER),
+    method: Method = _option(defaults.METHOD_NAMES[0], help="tsit5 (adaptive Tsitouras 5/4) "
+                             "or rk4 (fixed-step classic Runge-Kutta).", panel=SOLVER),
     dt: Optional[float] = _option(None, help="Fixed step of rk4 in s, in (0, 0.1] (default "
                                   "1e-4 s); ignored by tsit5.", panel=SOLVER),
     rtol: Optional[float] = _option(None, help=RTOL_HELP + f" Default {PAPER_RTOL_TEXT} "
@@ -289,29 +313,17 @@ def simulate(
     atol: Optional[float] = _option(None, help=ATOL_HELP + f" Default {PAPER_ATOL_TEXT}, "
                                     f"{COHORT_ATOL_TEXT} with --steady.", panel=SOLVER),
     as_json: bool = _flag(False, "--json", "Print one JSON object instead of a table.", OUTPUT),
-    waveform: Optional[Path] = _option(None, help="Write the last beat's pressures [mmHg], "
-                                       "flows [mL/s], volumes [mL], angles [deg], area ratios, "
-                                       "Reynolds numbers and M3 loss coefficients against "
-                                       "time [s] to this Parquet file.", panel=OUTPUT),
+    waveform: Optional[Path] = _option(None, help=WAVEFORM_HELP, panel=OUTPUT),
 ):
     """Simulate the paper's patient (or one cohort member) and print its last beat: the
     beat summary, the clinical measures, the solver's work and the beat-to-beat change."""
-    from popsim.patient.simulate import simulate as run
-    from popsim.io.columns import column_units
-    from popsim.model.tables import COUNTER_DEFINITIONS, SUMMARY_UNITS
-    units = column_units()
-
-    if waveform is not None:
-        from popsim.virtual_cohort.member import member_file
-        from popsim.io.guard import check_not_an_input, check_parquet_target
-        if member is not None:
-            check_not_an_input(waveform, (member_file(member),), "waveform")
-        check_parquet_target(waveform, "waveform")
+    _check_waveform_target(waveform, member)
     if member is not None:
         from popsim.virtual_cohort.member import simulate_member_row
         result = simulate_member_row(member, waveform=waveform is not None)
         case, area = None, None
     else:
+        from popsim.patient.simulate import simulate as run
         result = run(valve=valve.value, case=case, area_cm2=area, beats=beats,
                      method=method.value, dt=dt, rtol=rtol, atol=atol,
                      parameter_set=parameter_set.value, overrides=_parse_sets(set_),
@@ -320,11 +332,8 @@ def simulate(
     if waveform is not None:
         from popsim.patient.simulate import write_waveform
         write_waveform(result, waveform)
-    record = result.as_dict()
-    record["case"] = case if area is None else None
-    record["area_cm2"] = area
-    if member is not None:
-        record["member"] = member
+    record = {**result.as_dict(), "case": case if area is None else None, "area_cm2": area,
+              **({} if member is None else {"member": member})}
     if as_json:
         print(json.dumps({k: _finite_or_none(v) for k, v in record.items()}, allow_nan=False))
         return
@@ -333,9 +342,31 @@ def simulate(
     else:
         title = f"popsim {result.valve}, " + (f"case {case}" if area is None
                                              else f"aortic opening {area:g} cm2")
+    _print_simulation(result, title, steady or member is not None)
+    if waveform is not None:
+        print(f"waveform of the last beat: {waveform}")
+
+
+def _check_waveform_target(waveform: Path | None, member: str | None) -> None:
+    """--waveform: a Parquet path that may be written, and not the member's own file."""
+    if waveform is None:
+        return
+    from popsim.io.guard import check_not_an_input, check_parquet_target
+    from popsim.virtual_cohort.member import member_file
+    if member is not None:
+        check_not_an_input(waveform, (member_file(member),), "waveform")
+    check_parquet_target(waveform, "waveform")
+
+
+def _print_simulation(result, title: str, steady: bool) -> None:
+    """One simulation as a table: its status, whether it is steady, the beat summary, the
+    clinical measures, the solver's work and the beat-to-beat change."""
+    from popsim.io.columns import column_units
+    from popsim.model.tables import COUNTER_DEFINITIONS, SUMMARY_UNITS
+    units = column_units()
     print(f"{title}: beat {result.beats} of {result.beats_asked}, status {result.status}"
           + (f" ({result.status_detail})" if result.status_detail else ""))
-    print("  " + _steadiness(result, steady or member is not None))
+    print("  " + _steadiness(result, steady))
     echo = result.echo
     width = max(map(len, [*result.summary, *echo])) + 2
     for name, value in result.summary.items():
@@ -349,8 +380,34 @@ def simulate(
         print(f"  {name:<{width}}{value:>12}  ({COUNTER_DEFINITIONS[name]})")
     print(f"  {'beat_to_beat_change':<{width}}{_format_value(result.beat_to_beat_change):>12}"
           "  (largest relative change of the summary from the beat before)")
-    if waveform is not None:
-        print(f"waveform of the last beat: {waveform}")
+
+
+def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device):
+    """The one-group request of a sensitivity analysis (its opening: an area, a grade's
+    middle area or a paper case) and the words that say where it is."""
+    from popsim.cohorts.grades import band_midpoint
+    from popsim.cohorts.spec import load_spec
+    from popsim.errors import InputError
+    from popsim.model.cases import check_opening_area
+    from popsim.virtual_cohort.members import CohortRequest, cohort_settings
+    if sum(x is not None for x in (area, grade, case)) != 1:
+        raise InputError("area", "given, or --grade or --case instead (exactly one)")
+    if area is not None:
+        check_opening_area(area, "area")
+    where = f"case {case}"
+    if grade is not None:
+        if grade.value == "all" or band_midpoint(grade.value) is None:
+            raise InputError("grade", "one stenosed grade (mild, moderate, severe, critical)",
+                             grade.value)
+        area = band_midpoint(grade.value)
+        where = f"area {area:g} cm2 (the middle of the {grade.value} band)"
+    elif area is not None:
+        where = f"area {area:g} cm2"
+    kind = dict(grade=None, areas=(area,)) if area is not None else dict(case=case, grade=None)
+    request = CohortRequest(n=1, valve=valve.value, seed=seed, spec=load_spec(spec),
+                            sets=_parse_sets(set_), settings=cohort_settings(device.value),
+                            **kind)
+    return request, where
 
 
 def _steadiness(result, steady: bool) -> str:
@@ -373,15 +430,8 @@ def _steadiness(result, steady: bool) -> str:
          "popsim cohort --n 100000 --grade severe --resume   (continues an interrupted run)")
 def cohort(
     n: int = _option(10_000, help="Members per grade (>= 1).", panel=COHORT),
-    grade: Optional[Grade] = _option(None, help="Stenosis grade by aortic opening area "
-                                     "A_base*Ar_max: none (Ar_max = 1), mild [1.5, 2.0), "
-                                     "moderate [1.0, 1.5), severe [0.6, 1.0), critical "
-                                     "[0.3, 0.6) cm2, or all (every grade, one table). "
-                                     "Default severe.", panel=COHORT, metavar="GRADE"),
-    case: Optional[int] = _option(None, help="Instead of --grade: the paper's stenosis case "
-                                  "for every member (drawn, without --spec, from the nominal "
-                                  "definition around the paper's patient).", panel=COHORT,
-                                  metavar="1..5"),
+    grade: Optional[Grade] = _option(None, help=GRADE_HELP, panel=COHORT, metavar="GRADE"),
+    case: Optional[int] = _option(None, help=COHORT_CASE_HELP, panel=COHORT, metavar="1..5"),
     seed: int = _option(0, help=SEED_HELP, panel=COHORT),
     spec: Optional[Path] = _option(None, help=SPEC_HELP, panel=COHORT),
     valve: Valve = _valve_option(),
@@ -389,43 +439,24 @@ def cohort(
                                   "lists them; not the aortic opening, which the grade sets); "
                                   "repeatable."),
     steady_tol: float = _option(defaults.STEADY_TOL, help="Steady state: largest beat-to-beat "
-                                "relative change "
-                                "of the summary, in (0, 1).", panel=SOLVER),
-    max_beats: int = _option(defaults.MAX_BEATS, help="Beats at most (up to 10,000); a "
-                             "member still above "
-                             "--steady-tol then is written with status not_converged.",
-                             panel=SOLVER),
-    rtol: float = _option(defaults.COHORT_RTOL, help=RTOL_HELP + " Below the paper's "
-                          f"{PAPER_RTOL_TEXT}, where beat "
-                          "summaries carry up to 0.5% of noise from beat to beat: more than "
-                          "the steady tolerance.", panel=SOLVER),
+                                "relative change of the summary, in (0, 1).", panel=SOLVER),
+    max_beats: int = _option(defaults.MAX_BEATS, help=MAX_BEATS_HELP, panel=SOLVER),
+    rtol: float = _option(defaults.COHORT_RTOL, help=COHORT_RTOL_HELP, panel=SOLVER),
     atol: float = _option(defaults.COHORT_ATOL, help=ATOL_HELP, panel=SOLVER),
-    start: Start = _option(defaults.START_STRATEGIES[0], help="fitted (each member's limit cycle "
-                           "predicted from 256 pilot members of its group), limit-cycle (the "
-                           "nominal patient's periodic state, rescaled to each member's blood "
-                           "volume) or paper (the paper's start).", panel=SOLVER),
-    out: Optional[Path] = _option(None, help="Output Parquet file (default GRADE.parquet, "
-                                  "case-N.parquet or all.parquet); with --scheduler dask a "
-                                  "Parquet dataset directory of that name. For CSV: popsim "
-                                  "export.", panel=OUTPUT),
+    start: Start = _option(defaults.START_STRATEGIES[0], help=START_HELP, panel=SOLVER),
+    out: Optional[Path] = _option(None, help=COHORT_OUT_HELP, panel=OUTPUT),
     resume: bool = _flag(False, "--resume", "Continue an interrupted run of the same request: "
                          "only the missing chunks are computed.", OUTPUT),
     chunk_size: Optional[int] = _chunk_option("; with --scheduler dask, per partition (one "
                                               "task, one file)"),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
-    threads: Optional[int] = _option(None, help="Threads (default: all cores); with "
-                                     "--scheduler dask, Numba threads per partition on each "
-                                     "worker (default: the worker's threads).", panel=SCALE_OUT),
+    threads: Optional[int] = _option(None, help=COHORT_THREADS_HELP, panel=SCALE_OUT),
     device: Device = _device_option(),
     scheduler: Scheduler = _option("local", help="local (this process) or dask "
                                    "(partitions on a Dask cluster; docs/distributed.md).",
                                    panel=SCALE_OUT),
-    address: Optional[str] = _option(None, help="With --scheduler dask: the scheduler of an "
-                                     "existing cluster, tcp://HOST:PORT (default: a local "
-                                     "cluster of --workers processes).", panel=SCALE_OUT),
-    workers: Optional[int] = _option(None, help="With --scheduler dask and no --address: "
-                                     "worker processes of the local cluster (default: one per "
-                                     "core).", panel=SCALE_OUT),
+    address: Optional[str] = _option(None, help=ADDRESS_HELP, panel=SCALE_OUT),
+    workers: Optional[int] = _option(None, help=WORKERS_HELP, panel=SCALE_OUT),
 ):
     """Simulate a virtual cohort to steady state: one Parquet row per member (columns:
     docs/columns.md)."""
@@ -434,29 +465,39 @@ def cohort(
         grade_name = "severe"
     if out is None:
         out = Path(f"{grade_name}.parquet" if grade_name is not None else f"case-{case}.parquet")
-    _run_request(dict(n=n, grade=grade_name, case=case), valve.value, seed, spec, set_, out,
-                 resume, threads, steady_tol, max_beats, rtol, atol, start.value, chunk_size,
-                 quiet, scheduler.value, address, workers, device.value)
+    _run_request(_run_options(dict(n=n, grade=grade_name, case=case), locals()), quiet,
+                 scheduler.value, address, workers)
 
 
-def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol, max_beats,
-                 rtol, atol, start, chunk_size, quiet, scheduler="local", address=None,
-                 workers=None, device="cpu"):
-    from popsim.api import cohort_request
+def _run_options(kind: dict, options: dict):
+    """The RunRequest of the cohort and sweep commands from their options (by name)."""
+    from popsim.api import RunRequest
+    return RunRequest(kind, valve=options["valve"].value, seed=options["seed"],
+                      spec=options["spec"], sets=_parse_sets(options["set_"]),
+                      steady_tol=options["steady_tol"], max_beats=options["max_beats"],
+                      rtol=options["rtol"], atol=options["atol"], start=options["start"].value,
+                      chunk_size=options["chunk_size"], device=options["device"].value,
+                      out=options["out"], resume=options["resume"], threads=options["threads"])
+
+
+def _run_request(run, quiet: bool, scheduler: str = "local", address: str | None = None,
+                 workers: int | None = None):
+    """Run a cohort or sweep (popsim.api.RunRequest) here or on a Dask cluster, with its
+    progress and the one-line report of what it runs."""
     from popsim.virtual_cohort.members import set_threads
     from popsim.cluster.client import check_options
     from popsim.errors import InputError
     from popsim.progress import Progress
     from popsim.virtual_cohort.run import run_to_parquet
 
+    out, resume, threads, device = run.out, run.resume, run.threads, run.device
     if out.suffix != ".parquet":
         raise InputError("out", "a path ending in .parquet (for CSV, popsim export converts "
                          "the Parquet file)", str(out))
     check_options(scheduler, address, workers, threads)
     if scheduler == "dask" and device != "cpu":
         raise InputError("device", "cpu with --scheduler dask", device)
-    request = cohort_request(kind, valve, seed, spec, _parse_sets(set_), steady_tol,
-                             max_beats, rtol, atol, start, chunk_size, device)
+    request = run.cohort_request()
     if scheduler == "dask":
         from popsim.cluster.client import prepare_dask_run
         members = prepare_dask_run(request, out, resume)
@@ -469,7 +510,7 @@ def _run_request(kind, valve, seed, spec, set_, out, resume, threads, steady_tol
     groups = request.groups if len(request.groups) <= 6 else [
         *request.groups[:2], "...", request.groups[-1]]
     about = f"popsim: {request.size} members ({len(request.groups)} groups of {request.n}: " \
-        f"{', '.join(groups)}), valve {request.valve.upper()}, seed {seed}"
+        f"{', '.join(groups)}), valve {request.valve.upper()}, seed {request.seed}"
     try:
         if scheduler == "dask":
             from popsim.cluster.client import describe_cluster, open_client, run_on_dask
@@ -555,9 +596,8 @@ def sweep(
 ):
     """One cohort at a grid of aortic opening areas: one table, the area a column
     (area_cm2 exactly as asked), the same patient_id for the same patient at every area."""
-    _run_request(dict(n=n, grade=None, areas=_parse_areas(areas)), valve.value, seed, spec,
-                 set_, out, resume, threads, steady_tol, max_beats, rtol, atol, start.value,
-                 chunk_size, quiet, scheduler.value, address, workers, device.value)
+    _run_request(_run_options(dict(n=n, grade=None, areas=_parse_areas(areas)), locals()),
+                 quiet, scheduler.value, address, workers)
 
 
 @command("Medians, IQRs and 5-95% per grade or area; guideline agreement.",
@@ -621,34 +661,15 @@ def sensitivity(
     """Sobol first-order and total indices (SALib) of mean gradient and peak velocity to each
     varied parameter, with 95% intervals; each row also records the area, N, runs, seed and
     the parameter's bounds."""
-    from popsim.cohorts.grades import band_midpoint
-    from popsim.cohorts.spec import load_spec
-    from popsim.virtual_cohort.members import CohortRequest, cohort_settings, set_threads
-    from popsim.errors import InputError
+    from popsim.virtual_cohort.members import set_threads
     from popsim.progress import Progress
     from popsim.analysis.sobol import (
         check_base_samples, cohort_evaluator, describe_indices, problem_from_spec, run_count,
         sobol_indices,
     )
 
-    given = [x is not None for x in (area, grade, case)]
-    if sum(given) != 1:
-        raise InputError("area", "given, or --grade or --case instead (exactly one)")
-    if area is not None and not 0 < area <= 5.0:
-        raise InputError("area", "in (0, 5] cm2", area)
     _check_table_target(out)
-    if grade is not None:
-        if grade.value == "all" or band_midpoint(grade.value) is None:
-            raise InputError("grade", "one stenosed grade (mild, moderate, severe, critical)",
-                             grade.value)
-        area = band_midpoint(grade.value)
-    where = f"case {case}" if case is not None else f"area {area:g} cm2"
-    if grade is not None:
-        where += f" (the middle of the {grade.value} band)"
-    kind = dict(grade=None, areas=(area,)) if area is not None else dict(case=case, grade=None)
-    request = CohortRequest(n=1, valve=valve.value, seed=seed, spec=load_spec(spec),
-                            sets=_parse_sets(set_), settings=cohort_settings(device.value),
-                            **kind)
+    request, where = _sensitivity_request(area, grade, case, valve, spec, set_, seed, device)
     set_threads(threads)
     names = parameters.split(",") if parameters else None
     problem = problem_from_spec(request.spec, names, tuple(request.sets))

@@ -33,13 +33,11 @@ CPU_THREADS = 2  # the issue's baseline: two CPU cores
 def run_cohort(n: int, device: str, out: Path) -> float:
     """Seconds to run the severe M3 cohort of n members on device to ``out`` (end to end:
     sampling, starts, members, Parquet)."""
-    from popsim.api import cohort_request
+    from popsim.api import RunRequest
     from popsim.virtual_cohort.run import run_to_parquet
-    from popsim.virtual_cohort.members import COHORT_ATOL, COHORT_RTOL, MAX_BEATS, STEADY_TOL
 
-    request = cohort_request(dict(n=n, grade=REQUEST["grade"]), REQUEST["valve"],
-                             REQUEST["seed"], None, {}, STEADY_TOL, MAX_BEATS, COHORT_RTOL,
-                             COHORT_ATOL, "fitted", None, device)
+    request = RunRequest(dict(n=n, grade=REQUEST["grade"]), valve=REQUEST["valve"],
+                         seed=REQUEST["seed"], device=device).cohort_request()
     began = time.perf_counter()
     run_to_parquet(request, out)
     return time.perf_counter() - began

@@ -12,6 +12,7 @@ Parquet table), so a DataFrame from here and a file from ``popsim cohort`` agree
 from __future__ import annotations
 
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -29,6 +30,40 @@ from popsim.virtual_cohort.run import run_to_parquet
 __all__ = ["cohort", "sweep", "read"]
 
 
+@dataclass(frozen=True)
+class RunRequest:
+    """A cohort or sweep as popsim.cohort, popsim.sweep and the command line take it: what
+    decides the rows (``kind``: n and grade, case or areas; then the valve model, seed,
+    definition, --set values and solver settings) and where this run writes them."""
+    kind: dict
+    valve: str = "M3"
+    seed: int = 0
+    spec: str | Path | None = None    # None: the default definition (a case: the nominal one)
+    sets: dict[str, float] | None = None
+    steady_tol: float = STEADY_TOL
+    max_beats: int = MAX_BEATS
+    rtol: float = COHORT_RTOL
+    atol: float = COHORT_ATOL
+    start: str = "fitted"
+    chunk_size: int | None = None
+    device: str = "cpu"
+    out: str | Path | None = None     # None: the rows only (a temporary file)
+    resume: bool = False
+    threads: int | None = None
+
+    def cohort_request(self) -> CohortRequest:
+        """The validated CohortRequest (a case without ``spec``: the nominal definition
+        around the paper's patient)."""
+        spec = NOMINAL_SPEC if self.spec is None and self.kind.get("case") is not None \
+            else self.spec
+        return CohortRequest(valve=self.valve, seed=self.seed, spec=load_spec(spec),
+                             sets=dict(self.sets or {}),
+                             settings=SolverSettings(rtol=self.rtol, atol=self.atol,
+                                                     device=self.device),
+                             steady_tol=self.steady_tol, max_beats=self.max_beats,
+                             start=self.start, chunk_size=self.chunk_size, **self.kind)
+
+
 def cohort(n: int = 10_000, grade: str | None = "severe", *, case: int | None = None,
            valve: str = "M3", seed: int = 0, spec: str | Path | None = None,
            sets: dict[str, float] | None = None, out: str | Path | None = None,
@@ -44,8 +79,11 @@ def cohort(n: int = 10_000, grade: str | None = "severe", *, case: int | None = 
     ``progress`` shows the stages on standard error."""
     if case is not None:
         grade = None
-    return _run(dict(n=n, grade=grade, case=case), valve, seed, spec, sets, out, resume,
-                threads, steady_tol, max_beats, rtol, atol, start, chunk_size, device, progress)
+    return _run(RunRequest(
+        dict(n=n, grade=grade, case=case), valve=valve, seed=seed, spec=spec, sets=sets,
+        steady_tol=steady_tol, max_beats=max_beats, rtol=rtol, atol=atol, start=start,
+        chunk_size=chunk_size, device=device, out=out, resume=resume, threads=threads),
+        progress)
 
 
 def sweep(areas, n: int = 200, *, valve: str = "M3", seed: int = 0,
@@ -61,34 +99,23 @@ def sweep(areas, n: int = 200, *, valve: str = "M3", seed: int = 0,
         areas = tuple(float(a) for a in areas)
     except (TypeError, ValueError):
         raise InputError("areas", "a sequence of opening areas in cm2", areas) from None
-    return _run(dict(n=n, grade=None, areas=areas), valve, seed, spec, sets, out, resume,
-                threads, steady_tol, max_beats, rtol, atol, start, chunk_size, device, progress)
+    return _run(RunRequest(
+        dict(n=n, grade=None, areas=areas), valve=valve, seed=seed, spec=spec, sets=sets,
+        steady_tol=steady_tol, max_beats=max_beats, rtol=rtol, atol=atol, start=start,
+        chunk_size=chunk_size, device=device, out=out, resume=resume, threads=threads),
+        progress)
 
 
-def cohort_request(kind: dict, valve, seed, spec, sets, steady_tol, max_beats, rtol, atol,
-                   start, chunk_size, device="cpu") -> CohortRequest:
-    """The request of a cohort or sweep (``kind``: n and grade, case or areas), validated;
-    ``spec`` a definition's path or None for the default one (for the paper's cases, the
-    nominal definition around the paper's patient)."""
-    if spec is None and kind.get("case") is not None:
-        spec = NOMINAL_SPEC
-    return CohortRequest(valve=valve, seed=seed, spec=load_spec(spec), sets=dict(sets or {}),
-                         settings=SolverSettings(rtol=rtol, atol=atol, device=device),
-                         steady_tol=steady_tol,
-                         max_beats=max_beats, start=start, chunk_size=chunk_size, **kind)
-
-
-def _run(kind, valve, seed, spec, sets, out, resume, threads, steady_tol, max_beats, rtol,
-         atol, start, chunk_size, device, progress) -> pd.DataFrame:
-    request = cohort_request(kind, valve, seed, spec, sets, steady_tol, max_beats, rtol, atol,
-                             start, chunk_size, device)
+def _run(run: RunRequest, progress: bool) -> pd.DataFrame:
+    request = run.cohort_request()
+    out = run.out
     if out is not None and Path(out).suffix != ".parquet":
         raise InputError("out", "a path ending in .parquet", str(out))
-    set_threads(threads)
+    set_threads(run.threads)
     report = Progress(request.size, quiet=not progress)
     try:
         if out is not None:
-            run_to_parquet(request, Path(out), resume=resume, progress=report)
+            run_to_parquet(request, Path(out), resume=run.resume, progress=report)
             return read(out)
         with tempfile.TemporaryDirectory(prefix="popsim-") as folder:
             path = Path(folder) / "cohort.parquet"

@@ -447,12 +447,10 @@ def test_a_cohort_of_a_paper_case_draws_from_the_nominal_definition(tmp_path):
     """cohort --case keeps the paper's nominal patient: without --spec its members come from
     the nominal definition, not the fitted default."""
     import popsim
-    from popsim.api import cohort_request
-    request = cohort_request(dict(n=3, grade=None, case=4), "M1", 2, None, {}, 1e-3, 30,
-                             1e-5, 1e-7, "fitted", None)
+    from popsim.api import RunRequest
+    request = RunRequest(dict(n=3, grade=None, case=4), valve="M1", seed=2).cohort_request()
     assert request.spec.name == load_spec(NOMINAL_SPEC).name
-    graded = cohort_request(dict(n=3, grade="severe"), "M1", 2, None, {}, 1e-3, 30, 1e-5,
-                            1e-7, "fitted", None)
+    graded = RunRequest(dict(n=3, grade="severe"), valve="M1", seed=2).cohort_request()
     assert graded.spec.name == load_spec().name
     frame = popsim.cohort(n=3, case=4, valve="M1", seed=2, max_beats=4)
     assert "nominal" in frame.attrs["popsim"]["cohort_definition"]

@@ -18,9 +18,10 @@ from SALib.sample import sobol as sobol_sample
 from popsim.cohorts.spec import CohortSpec
 from popsim.model.body import complete_body
 from popsim.virtual_cohort.members import (
-    CohortRequest, Members, check_members, group_starts, run_chunk, set_activation_timing,
-    set_opening, start_description,
+    CohortRequest, Members, group_starts, run_chunk, set_activation_timing, set_opening,
+    start_description,
 )
+from popsim.model.matrix import check_members, parameter_matrix
 from popsim.errors import InputError, RunFailed
 from popsim.model.parameters import PARAMETER_INDEX, PARAMETERS, default_vector
 from popsim.progress import Progress
@@ -150,18 +151,16 @@ def cohort_evaluator(request: CohortRequest, problem: dict,
 
     def evaluate(points: np.ndarray) -> dict[str, np.ndarray]:
         n = points.shape[0]
+        values = {name: points[:, j] for j, name in enumerate(problem["names"])}
         nominal = default_vector()
-        params = np.tile(nominal[:, None], (1, n))
-        for name, value in request.sets.items():
-            params[PARAMETER_INDEX[name]] = value
-        for j, name in enumerate(problem["names"]):
-            params[PARAMETER_INDEX[name]] = points[:, j]
         for name, (base, ratio) in ratios.items():
-            params[PARAMETER_INDEX[name]] = ratio * params[PARAMETER_INDEX[base]]
+            values[name] = ratio * values.get(base, request.sets.get(
+                base, nominal[PARAMETER_INDEX[base]]))
+        params = parameter_matrix(n, values, request.sets)
         if request.spec.timing is not None:  # the sexes' relations weighed by the male share
             set_activation_timing(params, request.spec.timing, request.spec.male_fraction,
-                                  np.zeros(n), slice(None), request.sets)
-        set_opening(params, group, None, slice(None), field="area")
+                                  np.zeros(n), request.sets)
+        set_opening(params, group, None, field="area")
         check_members(params)
         report = progress or Progress(n, quiet=True)
         with report.stage(start_description(request), 1, "groups") as advance:

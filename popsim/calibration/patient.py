@@ -45,16 +45,17 @@ from popsim.cohorts.spec import CohortSpec, ParameterDistribution, load_spec
 from popsim.patient.echo import echo_measures
 from popsim.solver import run_cohort
 from popsim.errors import InputError, RunFailed
-from popsim.io.files import with_metadata
+from popsim.io.files import METADATA_PREFIX, with_metadata
 from popsim.kernels import layout
-from popsim.model.cases import base_area_cm2
-from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_TABLE, default_vector
+from popsim.model.cases import base_area_cm2, set_opening_ratio
+from popsim.model.matrix import apply_timing_law, parameter_matrix, valid_members
+from popsim.model.parameters import PARAMETER_INDEX, default_vector
 from popsim.virtual_cohort.rows import chunk_table, output_metadata
 from popsim.model.tables import SUMMARY_NAMES
 from popsim.model.valve_models import valve_model_code
 from popsim.virtual_cohort.members import (
     MAX_BEATS, MIN_BEATS, STEADY_TOL, CohortRequest, Members, cohort_settings, conform_starts,
-    nominal_limit_cycle, rescaled_starts, set_opening_ratio,
+    nominal_limit_cycle, rescaled_starts,
 )
 
 AREA = "area_cm2"
@@ -199,27 +200,18 @@ class PatientModel:
         """The kernel's parameter vectors [parameter, member] of the rows of theta, and which
         rows give a valid member (every parameter in range, the area within A_base)."""
         n = theta.shape[0]
-        nominal = default_vector()
-        params = np.tile(nominal[:, None], (1, n))
         coordinate = {d.name: theta[:, j] for j, d in enumerate(self.free)}
         draws = {d.name: coordinate.get(d.name, np.full(n, d.low[self.sex]))
                  for d in self.spec.parameters}
-        for name, values in parameter_values(self.spec, draws, nominal).items():
-            params[PARAMETER_INDEX[name]] = values
-        male = np.full(n, self.patient.male)
+        params = parameter_matrix(n, parameter_values(self.spec, draws, default_vector()))
         valid = np.ones(n, dtype=bool)
         if self.spec.timing is not None:
-            t1, t2 = self.spec.timing.fractions(params[PARAMETER_INDEX["heart_period"]], male)
-            valid &= t2 < 1.0
-            params[PARAMETER_INDEX["t1_fraction"]] = t1
-            params[PARAMETER_INDEX["t2_fraction"]] = np.minimum(t2, 0.99)
+            valid &= ~apply_timing_law(params, self.spec.timing, np.full(n, self.patient.male)
+                                       ).outside
         ratio = theta[:, -1] / base_area_cm2(params[PARAMETER_INDEX["d_base_ao"]])
         valid &= ratio <= 1.0
-        set_opening_ratio(params, np.minimum(ratio, 1.0), slice(None))
-        for p, row in zip(PARAMETER_TABLE, params):
-            valid &= p.allows(row)
-        valid &= params[PARAMETER_INDEX["theta_min_ao"]] < params[PARAMETER_INDEX["theta_max_ao"]]
-        return params, valid
+        set_opening_ratio(params, np.minimum(ratio, 1.0))
+        return params, valid & valid_members(params)
 
     # --- the model's observables -----------------------------------------------------------
 
@@ -408,7 +400,7 @@ def posterior_table(model: PatientModel, posterior: Posterior, n: int, seed: int
     request, members, out = posterior_members(model, posterior, n, seed)
     table = chunk_table(request, members, 0, members.params.shape[1], out)
     meta = output_metadata(request, command)
-    meta["popsim.posterior"] = json.dumps({
+    meta[METADATA_PREFIX + "posterior"] = json.dumps({
         "patient": model.patient.text, "valve": model.valve, "walkers": posterior.walkers,
         "steps": posterior.steps, "acceptance": posterior.acceptance,
         "summary": json.loads(posterior.summary().to_json(orient="records"))})

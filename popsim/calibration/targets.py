@@ -107,33 +107,43 @@ def parse_targets(text: str) -> TargetSet:
     entries = data.get("targets")
     if not isinstance(entries, dict) or not entries:
         raise InputError("[targets]", "at least one [targets.OBSERVABLE] table")
-    targets = []
-    for name, entry in entries.items():
-        where = f"targets.{name}"
-        if not isinstance(entry, dict):
-            raise InputError(where, "a table with mean, sd, unit and source")
-        known = observable(name, where)
-        known_keys(entry, where, ("mean", "sd", "unit", "source"))
-        unit = text_field(entry, "unit", where)
-        if unit != known.unit:
-            raise InputError(f"{where}.unit", f"{known.unit!r} (the observable's unit)", unit)
-        mean, sd = number(entry, "mean", where), number(entry, "sd", where, positive=True)
-        if sd < MIN_RELATIVE_SD * abs(mean):
-            raise InputError(f"{where}.sd", f"at least {MIN_RELATIVE_SD:g} of the mean's "
-                             "magnitude (a population's spread)", sd)
-        targets.append(Target(name, mean, sd, unit, text_field(entry, "source", where)))
+    targets = tuple(_target(name, entry) for name, entry in entries.items())
+    correlations = _correlations(data.get("correlations", []), entries)
+    n, male_fraction, sex, grades = _population(population)
+    return TargetSet(text_field(population, "name", "population"),
+                     text_field(population, "source", "population"), n, targets,
+                     correlations, text, male_fraction, sex, grades)
+
+
+def _target(name: str, entry) -> Target:
+    """One [targets.OBSERVABLE] table: a known observable, in its unit, with a spread."""
+    where = f"targets.{name}"
+    if not isinstance(entry, dict):
+        raise InputError(where, "a table with mean, sd, unit and source")
+    known = observable(name, where)
+    known_keys(entry, where, ("mean", "sd", "unit", "source"))
+    unit = text_field(entry, "unit", where)
+    if unit != known.unit:
+        raise InputError(f"{where}.unit", f"{known.unit!r} (the observable's unit)", unit)
+    mean, sd = number(entry, "mean", where), number(entry, "sd", where, positive=True)
+    if sd < MIN_RELATIVE_SD * abs(mean):
+        raise InputError(f"{where}.sd", f"at least {MIN_RELATIVE_SD:g} of the mean's "
+                         "magnitude (a population's spread)", sd)
+    return Target(name, mean, sd, unit, text_field(entry, "source", where))
+
+
+def _correlations(entries, targets: dict) -> tuple[Correlation, ...]:
+    """The [[correlations]] tables: each between two different observables with targets."""
+    if not isinstance(entries, list):
+        raise InputError("correlations", "an array of tables [[correlations]]", entries)
     correlations = []
-    entries_of_correlations = data.get("correlations", [])
-    if not isinstance(entries_of_correlations, list):
-        raise InputError("correlations", "an array of tables [[correlations]]",
-                         entries_of_correlations)
-    for i, entry in enumerate(entries_of_correlations):
+    for i, entry in enumerate(entries):
         where = f"correlations[{i}]"
         between = entry.get("between") if isinstance(entry, dict) else None
         if isinstance(entry, dict):
             known_keys(entry, where, ("between", "r", "source"))
         if not (isinstance(between, list) and len(between) == 2 and
-                all(isinstance(b, str) and b in entries for b in between)
+                all(isinstance(b, str) and b in targets for b in between)
                 and between[0] != between[1]):
             raise InputError(f"{where}.between", "two different observables with targets",
                              between)
@@ -141,6 +151,11 @@ def parse_targets(text: str) -> TargetSet:
         if not -1 < r < 1:
             raise InputError(f"{where}.r", "in (-1, 1)", r)
         correlations.append(Correlation(tuple(between), r, text_field(entry, "source", where)))
+    return tuple(correlations)
+
+
+def _population(population: dict):
+    """(n, male_fraction, sex, grades) of the [population] table, checked."""
     n = population.get("n")
     if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= MAX_POPULATION:
         raise InputError("population.n", f"the population's size, an integer in [2, "
@@ -164,9 +179,7 @@ def parse_targets(text: str) -> TargetSet:
             raise InputError("population.grades", "a list of grades (" + ", ".join(GRADES)
                              + ")", grades)
         grades = tuple(grades)
-    return TargetSet(text_field(population, "name", "population"),
-                     text_field(population, "source", "population"), n, tuple(targets),
-                     tuple(correlations), text, male_fraction, sex, grades)
+    return n, male_fraction, sex, grades
 
 
 POPULATION_KEYS = ("name", "n", "source", "male_fraction", "sex", "grades")

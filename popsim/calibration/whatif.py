@@ -14,7 +14,8 @@ from popsim.patient.echo import echo_measures
 from popsim.solver import run_cohort
 from popsim.errors import InputError
 from popsim.kernels import layout
-from popsim.model.cases import base_area_cm2
+from popsim.model.cases import check_opening_area, open_to_area
+from popsim.model.matrix import apply_timing_law
 from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
 from popsim.virtual_cohort.rows import default_timing
 from popsim.analysis.statistics import member_weights, weighted_quantiles
@@ -22,7 +23,7 @@ from popsim.model.tables import STATES, SUMMARY_NAMES
 from popsim.io.columns import initial_state_column
 from popsim.model.valve_models import valve_model_code
 from popsim.virtual_cohort.members import (
-    MAX_BEATS, MIN_BEATS, STEADY_TOL, cohort_settings, conform_starts, set_opening_ratio,
+    MAX_BEATS, MIN_BEATS, STEADY_TOL, cohort_settings, conform_starts,
 )
 
 PREDICTED = ("mean_gradient_mmhg", "peak_velocity_m_s", "stroke_volume_ml",
@@ -49,8 +50,8 @@ class Scenario:
         return ", ".join(p for p in parts if p) or "as calibrated"
 
     def check(self) -> None:
-        if self.area_cm2 is not None and not 0 < self.area_cm2 <= 5.0:
-            raise InputError("area", "opening areas in (0, 5] cm2", self.area_cm2)
+        if self.area_cm2 is not None:
+            check_opening_area(self.area_cm2, "area")
         if self.heart_rate_bpm is not None and not (
                 HEART_RATE_RANGE[0] <= self.heart_rate_bpm <= HEART_RATE_RANGE[1]):
             raise InputError("heart-rate", "in [%g, %g] /min" % HEART_RATE_RANGE,
@@ -64,11 +65,7 @@ class Scenario:
         """The members' parameters with this change (a copy)."""
         params = params.copy()
         if self.area_cm2 is not None:
-            a_base = base_area_cm2(params[PARAMETER_INDEX["d_base_ao"]])
-            if np.any(self.area_cm2 > a_base):
-                raise InputError("area", f"at most every member's A_base (the smallest annulus "
-                                 f"opens to {a_base.min():.2f} cm2)", self.area_cm2)
-            set_opening_ratio(params, self.area_cm2 / a_base, slice(None))
+            open_to_area(params, self.area_cm2, "area")
         if self.heart_rate_bpm is not None:
             old = params[PARAMETER_INDEX["heart_period"]].copy()
             params[PARAMETER_INDEX["heart_period"]] = 60.0 / self.heart_rate_bpm
@@ -117,12 +114,12 @@ def predict(table: pd.DataFrame, scenarios: list[Scenario]) -> pd.DataFrame:
     for scenario in scenarios:
         changed = scenario.apply(params)
         if scenario.heart_rate_bpm is not None:  # the timing law follows the heart rate
-            t1, t2 = default_timing().fractions(changed[PARAMETER_INDEX["heart_period"]], male)
-            if np.any(t2 >= 1.0):
-                raise InputError("heart-rate", "a rate at which the timing law ends "
-                                 "contraction within the beat", scenario.heart_rate_bpm)
-            changed[PARAMETER_INDEX["t1_fraction"]] = t1
-            changed[PARAMETER_INDEX["t2_fraction"]] = t2
+            law = apply_timing_law(changed, default_timing(), male)
+            if law.outside.any():
+                raise InputError("heart-rate", "a rate at which the timing law puts the "
+                                 "contraction inside the beat (0 < T1 < T2 < T); "
+                                 f"{law.failure(changed[PARAMETER_INDEX['heart_period']])[1]}",
+                                 scenario.heart_rate_bpm)
         begin = conform_starts(starts, changed) if np.isfinite(starts).all() else None
         out = run_cohort(changed, code, cohort_settings(), MIN_BEATS, MAX_BEATS, STEADY_TOL,
                          begin)

@@ -19,7 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.errors import InputError
-from popsim.io.files import atomic_path
+from popsim.io.files import PARTS_PATTERN, REQUEST_KEY, atomic_path, part_name
 from popsim.virtual_cohort.rows import MANIFEST, ChunkStore
 
 COMMON_METADATA = "_common_metadata"
@@ -34,7 +34,7 @@ def check_replaceable(out: Path) -> None:
         return
     common = out / COMMON_METADATA
     meta = pq.read_schema(common).metadata if common.is_file() else None
-    if not meta or b"popsim.request" not in meta:
+    if not meta or REQUEST_KEY.encode() not in meta:
         raise InputError("out", "a new path, a file or an earlier popsim dataset (it is a "
                          "directory popsim did not write)", str(out))
 
@@ -43,10 +43,10 @@ class DatasetStore(ChunkStore):
     """``OUT.parts/`` of a Dask run: partitions arrive as Parquet bytes from the workers."""
 
     layout = "dataset"
-    pattern = "part-*.parquet"
+    pattern = PARTS_PATTERN
 
     def path(self, index: int) -> Path:
-        return self.dir / f"part-{index:06d}.parquet"
+        return self.dir / part_name(index)
 
     def save_bytes(self, index: int, data: bytes, rows: int) -> None:
         """One partition's Parquet file, checked for its row count, renamed into place."""

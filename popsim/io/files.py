@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import json
 import os
 import platform
 import subprocess
@@ -17,6 +18,26 @@ import pyarrow.parquet as pq
 
 from popsim._version import __version__
 from popsim.io.guard import name_max
+
+
+# A popsim file's schema metadata: every key under this prefix, JSON where not text.
+METADATA_PREFIX = "popsim."
+REQUEST_KEY = METADATA_PREFIX + "request"   # what made the rows (a cohort's request)
+PARTS_PATTERN = "part-*.parquet"            # the parts of a dataset directory, in name order
+
+
+def part_name(index: int) -> str:
+    """The file name of part ``index`` of a dataset directory (PARTS_PATTERN)."""
+    return f"part-{index:06d}.parquet"
+
+
+def popsim_metadata(entries: dict[str, object], command: str | None = None) -> dict[str, str]:
+    """A file's popsim metadata: its provenance, ``command`` where given (what the user
+    typed), then ``entries``, each key under METADATA_PREFIX and each value that is not text
+    as JSON."""
+    meta = {**provenance(), **({} if command is None else {"command": command}), **entries}
+    return {METADATA_PREFIX + key: value if isinstance(value, str) else json.dumps(value)
+            for key, value in meta.items()}
 
 
 def provenance() -> dict[str, str]:

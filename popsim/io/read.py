@@ -14,10 +14,11 @@ import pyarrow.parquet as pq
 
 from popsim.io.columns import categorical_columns, column_units
 from popsim.errors import InputError, PopsimWarning
+from popsim.io.files import METADATA_PREFIX, PARTS_PATTERN
 from popsim.io.guard import check_arrow_name
 
-METADATA_PREFIX = b"popsim."
-JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
+# metadata entries that hold JSON
+JSON_METADATA = ("units", "request", "summary", "posterior", "calibration")
 
 
 def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
@@ -28,7 +29,7 @@ def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
         raise InputError(field, "an existing popsim results file", str(path))
     try:
         if path.is_dir():
-            parts = sorted(path.glob("part-*.parquet"))
+            parts = sorted(path.glob(PARTS_PATTERN))
             if not parts:
                 raise InputError(field, "a popsim results file or dataset directory", str(path))
             return pa.concat_tables([pq.read_table(part) for part in parts])
@@ -54,9 +55,9 @@ def metadata(table: pa.Table) -> dict:
     a damaged entry left out with a warning)."""
     out = {}
     for key, value in (table.schema.metadata or {}).items():
-        if not key.startswith(METADATA_PREFIX):
+        if not key.startswith(METADATA_PREFIX.encode()):
             continue
-        name = _text(key[len(METADATA_PREFIX):], f"the metadata key {key!r}")
+        name = _text(key[len(METADATA_PREFIX.encode()):], f"the metadata key {key!r}")
         text = None if name is None else _text(value, f"the metadata entry {name!r}")
         if text is None:
             continue

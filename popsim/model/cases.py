@@ -34,27 +34,66 @@ def check_case(case: int) -> int:
     return case
 
 
-def area_ratio_of_angle(theta_deg: float, theta_reference_deg: float = 75.0) -> float:
+# Opening areas a grade band, sweep or scenario may ask for [cm^2]: (0, 5].
+AREA_LIMIT_CM2 = 5.0
+
+
+def check_opening_area(area: float, field: str) -> float:
+    """An aortic opening area in (0, AREA_LIMIT_CM2] cm^2, else InputError naming ``field``."""
+    if not 0 < area <= AREA_LIMIT_CM2:
+        raise InputError(field, f"opening areas in (0, {AREA_LIMIT_CM2:g}] cm2", area)
+    return area
+
+
+def area_ratio_of_angle(theta_deg, theta_reference_deg=75.0):
     """A_r(theta) = (1 - cos theta)^2 / (1 - cos theta_ref)^2, eq. ar_theta [-]."""
-    return ((1 - math.cos(math.radians(theta_deg)))
-            / (1 - math.cos(math.radians(theta_reference_deg)))) ** 2
+    return ((1 - np.cos(np.radians(theta_deg)))
+            / (1 - np.cos(np.radians(theta_reference_deg)))) ** 2
 
 
-def angle_of_area_ratio(area_ratio: float, theta_reference_deg: float = 75.0) -> float:
+def angle_of_area_ratio(area_ratio, theta_reference_deg=75.0):
     """The stop angle theta_max [deg] that opens a valve to area ratio A_r (inverse of
-    eq. ar_theta)."""
-    one_minus_cos = math.sqrt(area_ratio) * (1 - math.cos(math.radians(theta_reference_deg)))
-    return math.degrees(math.acos(1 - one_minus_cos))
+    eq. ar_theta); numbers or arrays."""
+    one_minus_cos = np.sqrt(area_ratio) * (1 - np.cos(np.radians(theta_reference_deg)))
+    return np.degrees(np.arccos(1 - one_minus_cos))
 
 
-def base_area_cm2(d_base_mm: float) -> float:
-    """A_base = pi d_base^2 / 4 [cm^2]."""
+def base_area_cm2(d_base_mm):
+    """A_base = pi d_base^2 / 4 [cm^2] of a base diameter d_base [mm]."""
     return math.pi * (0.1 * d_base_mm) ** 2 / 4
 
 
+def set_opening_ratio(params: np.ndarray, ratio) -> None:
+    """Open the aortic valve of ``params`` (one vector, or [parameter, member]) to area ratio
+    A_r = area / A_base: Ar_max,AO for a model without leaflets and theta_max,AO, with each
+    member's theta_reference, for one with leaflets (MODEL.md, Area ratio and stenosis)."""
+    theta_reference = params[PARAMETER_INDEX["theta_reference"], ...]
+    params[PARAMETER_INDEX["ar_max_ao"], ...] = ratio
+    params[PARAMETER_INDEX["theta_max_ao"], ...] = angle_of_area_ratio(ratio, theta_reference)
+
+
+def set_case_opening(params: np.ndarray, case: int) -> None:
+    """Open the aortic valve of ``params`` (one vector, or [parameter, member]) as the paper's
+    stenosis case ``case`` (Table cases): its Ar_max,AO and theta_max,AO."""
+    _, _, ar_max, theta_max = CASES[check_case(case)]
+    params[PARAMETER_INDEX["ar_max_ao"], ...] = ar_max
+    params[PARAMETER_INDEX["theta_max_ao"], ...] = theta_max
+
+
+def open_to_area(params: np.ndarray, area_cm2: float, field: str) -> None:
+    """Open every member of params[parameter, member] to ``area_cm2``: an area above a
+    member's A_base is refused as the option ``field``."""
+    d_base = params[PARAMETER_INDEX["d_base_ao"]]
+    a_base = base_area_cm2(d_base)
+    if np.any(area_cm2 > a_base):
+        raise InputError(field, f"at most every member's A_base (the smallest annulus, "
+                         f"{d_base.min():.1f} mm, opens to {a_base.min():.2f} cm2)", area_cm2)
+    set_opening_ratio(params, np.full(params.shape[1], area_cm2) / a_base)
+
+
 def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
-    """Make the aortic valve open to area_cm2 = A_base A_r: both opening parameters are set,
-    ar_max_ao (read by a model without leaflets) and theta_max_ao (by one with leaflets)."""
+    """Make the aortic valve of one parameter vector open to area_cm2 = A_base A_r: above
+    the area of its closed stop, at most A_base (set_opening_ratio)."""
     d_base = float(vector[PARAMETER_INDEX["d_base_ao"]])
     a_base = base_area_cm2(d_base)
     theta_ref = float(vector[PARAMETER_INDEX["theta_reference"]])
@@ -64,9 +103,7 @@ def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
         raise InputError("area", f"in ({a_closed:.2g}, {a_base:.4g}] cm2 (above the area of "
                          f"the closed stop theta_min_ao = {theta_min:g} deg, at most A_base of "
                          f"a {d_base:g} mm valve)", area_cm2)
-    ratio = min(area_cm2 / a_base, 1.0)
-    vector[PARAMETER_INDEX["ar_max_ao"]] = ratio
-    vector[PARAMETER_INDEX["theta_max_ao"]] = angle_of_area_ratio(ratio, theta_ref)
+    set_opening_ratio(vector, min(area_cm2 / a_base, 1.0))
 
 
 def patient_vector(case: int = 1, area_cm2: float | None = None,
@@ -74,11 +111,8 @@ def patient_vector(case: int = 1, area_cm2: float | None = None,
                    overrides: dict[str, float] | None = None) -> np.ndarray:
     """Parameter vector of the paper's patient under stenosis case ``case`` (Table cases), or
     with the aortic valve opened to ``area_cm2`` instead; ``overrides`` set single parameters."""
-    check_case(case)
     vector = default_vector(parameter_set)
-    _, _, ar_max, theta_max = CASES[case]
-    vector[PARAMETER_INDEX["ar_max_ao"]] = ar_max
-    vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
+    set_case_opening(vector, case)
     for name, value in (overrides or {}).items():
         if name not in PARAMETERS:
             raise InputError("set", "NAME=VALUE with NAME a parameter of "

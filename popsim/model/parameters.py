@@ -144,6 +144,32 @@ PARAMETER_SETS: dict[str, dict[str, float]] = {
 }
 
 
+@dataclass(frozen=True)
+class Relation:
+    """A relation between two parameters that every member must keep: ``name`` below (or
+    above) ``other``, with why."""
+    name: str
+    below: bool
+    other: str
+    why: str = ""
+
+    @property
+    def text(self) -> str:
+        why = f" ({self.why})" if self.why else ""
+        return f"{'below' if self.below else 'above'} {self.other}{why}"
+
+    def holds(self, value, other) -> np.ndarray:
+        return np.asarray(value < other if self.below else value > other)
+
+
+RELATIONS: tuple[Relation, ...] = (
+    Relation("t1_fraction", True, "t2_fraction"),
+    *(Relation(f"theta_min_{v}", True, f"theta_max_{v}") for v in VALVES),
+    *(Relation(f"d_sinus_{v}", False, f"d_base_{v}", "the nozzle exit widens")
+      for v in ("ao", "po")),
+)
+
+
 def default_vector(parameter_set: str = "default") -> np.ndarray:
     """The parameter vector of the nominal patient, optionally under a named set."""
     if parameter_set not in PARAMETER_SETS:
@@ -159,13 +185,7 @@ def check_vector(vector: np.ndarray) -> None:
     relation between parameters."""
     for param, value in zip(PARAMETER_TABLE, vector):
         param.check(float(value))
-    get = lambda name: float(vector[PARAMETER_INDEX[name]])  # noqa: E731
-    if not get("t1_fraction") < get("t2_fraction"):
-        raise InputError("t1_fraction", "below t2_fraction", get("t1_fraction"))
-    for v in VALVES:
-        if not get(f"theta_min_{v}") < get(f"theta_max_{v}"):
-            raise InputError(f"theta_min_{v}", f"below theta_max_{v}", get(f"theta_min_{v}"))
-    for v in ("ao", "po"):
-        if not get(f"d_sinus_{v}") > get(f"d_base_{v}"):
-            raise InputError(f"d_sinus_{v}", f"above d_base_{v} (the nozzle exit widens)",
-                             get(f"d_sinus_{v}"))
+    for relation in RELATIONS:
+        value = float(vector[PARAMETER_INDEX[relation.name]])
+        if not relation.holds(value, float(vector[PARAMETER_INDEX[relation.other]])):
+            raise InputError(relation.name, relation.text, value)

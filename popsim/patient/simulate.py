@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -20,7 +19,7 @@ from popsim.solver import (
 from popsim.model.defaults import COHORT_ATOL, COHORT_RTOL, MIN_BEATS, STEADY_TOL
 from popsim.patient.echo import member_echo
 from popsim.errors import InputError
-from popsim.io.files import provenance, with_metadata, write_table_atomically
+from popsim.io.files import popsim_metadata, with_metadata, write_table_atomically
 from popsim.model.cases import patient_vector, valve_model_code
 from popsim.model.parameters import PARAMETER_INDEX
 from popsim.model.tables import COUNTER_NAMES, RHS_OUTPUT_NAMES, SUMMARY_NAMES, VALVES
@@ -58,6 +57,28 @@ class SimulationResult:
         the indexed ones are NaN without a body size."""
         return member_echo(self.summary, float(self.parameters[PARAMETER_INDEX["d_sinus_ao"]]),
                            self.body)
+
+    @classmethod
+    def from_run(cls, out: dict, valve: str, vector: np.ndarray, code: int, beats_asked: int,
+                 steady_tol: float, waveform: bool, body: dict[str, float] | None = None
+                 ) -> "SimulationResult":
+        """The result of one member's kernel run ``out`` (popsim.solver), with its recorded
+        beat as a table if ``waveform`` (the run recorded it)."""
+        return cls(
+            valve=valve.upper(),
+            summary=dict(zip(SUMMARY_NAMES, map(float, out["summaries"][0]))),
+            previous=dict(zip(SUMMARY_NAMES, map(float, out["previous"][0]))),
+            counters=dict(zip(COUNTER_NAMES, map(int, out["counters"][0]))),
+            status=status_name(out["status"][0]),
+            status_detail=status_detail(out["status"][0]),
+            beats=int(out["beats"][0]),
+            beat_to_beat_change=float(out["change"][0]),
+            parameters=vector,
+            waveform=waveform_frame(out["wave"], vector, code) if waveform else None,
+            body=body or {},
+            beats_asked=beats_asked,
+            steady_tol=steady_tol,
+        )
 
     def as_dict(self) -> dict:
         out = {"valve": self.valve, "status": self.status, "status_detail": self.status_detail,
@@ -108,22 +129,7 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
                                        beats_min=beats_min)
     else:
         out = run_cohort(vector[:, None], code, settings, beats_min, beats_max, tol)
-    result = SimulationResult(
-        valve=valve.upper(),
-        summary=dict(zip(SUMMARY_NAMES, map(float, out["summaries"][0]))),
-        previous=dict(zip(SUMMARY_NAMES, map(float, out["previous"][0]))),
-        counters=dict(zip(COUNTER_NAMES, map(int, out["counters"][0]))),
-        status=status_name(out["status"][0]),
-        status_detail=status_detail(out["status"][0]),
-        beats=int(out["beats"][0]),
-        beat_to_beat_change=float(out["change"][0]),
-        parameters=vector,
-        beats_asked=beats_max,
-        steady_tol=tol,
-    )
-    if waveform:
-        result.waveform = waveform_frame(out["wave"], vector, code)
-    return result
+    return SimulationResult.from_run(out, valve, vector, code, beats_max, tol, waveform)
 
 
 def waveform_columns() -> list[str]:
@@ -175,10 +181,5 @@ def write_waveform(result, path: Path) -> None:
     frame = result.waveform
     table = pa.Table.from_pandas(frame, preserve_index=False)
     units = {name: _unit_of_waveform_column(name) for name in frame.columns}
-    meta = {
-        "popsim.units": json.dumps(units),
-        "popsim.valve": result.valve,
-        "popsim.summary": json.dumps(result.summary),
-        **{f"popsim.{k}": v for k, v in provenance().items()},
-    }
+    meta = popsim_metadata({"units": units, "valve": result.valve, "summary": result.summary})
     write_table_atomically(with_metadata(table, meta), path)

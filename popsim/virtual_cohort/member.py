@@ -10,15 +10,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.model.body import BODY_SIZE_NAMES
-from popsim.solver import (
-    BEATS_LIMIT, SolverSettings, run_member_with_waveform, status_detail, status_name,
-)
+from popsim.solver import BEATS_LIMIT, SolverSettings, run_member_with_waveform
 from popsim.errors import InputError
 from popsim.model.cases import VALVE_MODELS
 from popsim.io.columns import initial_state_column
+from popsim.io.files import PARTS_PATTERN, REQUEST_KEY
 from popsim.model.parameters import PARAMETER_NAMES, check_vector
-from popsim.patient.simulate import SimulationResult, waveform_frame
-from popsim.model.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
+from popsim.patient.simulate import SimulationResult
+from popsim.model.tables import STATES
 
 
 def member_file(reference: str) -> Path:
@@ -38,7 +37,7 @@ def read_member(reference: str) -> tuple[dict, dict]:
         index = int(row)
     except ValueError:
         raise InputError("member", "FILE.parquet:ROW with ROW an integer", reference) from None
-    files = sorted(Path(path).glob("part-*.parquet")) if Path(path).is_dir() else [Path(path)]
+    files = sorted(Path(path).glob(PARTS_PATTERN)) if Path(path).is_dir() else [Path(path)]
     if not files:
         raise InputError("member", "a popsim cohort file or dataset directory", path)
     try:
@@ -49,10 +48,10 @@ def read_member(reference: str) -> tuple[dict, dict]:
     if not 0 <= index < n_rows:
         raise InputError("member", f"a row in [0, {n_rows - 1}]", index)
     meta = parts[0].schema_arrow.metadata or {}
-    if b"popsim.request" not in meta:
+    if REQUEST_KEY.encode() not in meta:
         raise InputError("member", "a popsim cohort file (no popsim.request metadata)", path)
     try:
-        fingerprint = json.loads(meta[b"popsim.request"])["fingerprint"]
+        fingerprint = json.loads(meta[REQUEST_KEY.encode()])["fingerprint"]
     except (ValueError, KeyError, TypeError):
         raise InputError("member", "a popsim cohort file (its popsim.request metadata is "
                          "damaged)", path) from None
@@ -107,15 +106,6 @@ def simulate_member_row(reference: str, waveform: bool = False) -> SimulationRes
         row, fingerprint, reference)
     out = run_member_with_waveform(vector, code, settings, beats_max, start=start,
                                    steady_tol=steady_tol, beats_min=beats_min)
-    result = SimulationResult(
-        valve=row["valve_model"],
-        summary=dict(zip(SUMMARY_NAMES, map(float, out["summaries"][0]))),
-        previous=dict(zip(SUMMARY_NAMES, map(float, out["previous"][0]))),
-        counters=dict(zip(COUNTER_NAMES, map(int, out["counters"][0]))),
-        status=status_name(out["status"][0]), status_detail=status_detail(out["status"][0]),
-        beats=int(out["beats"][0]), beat_to_beat_change=float(out["change"][0]),
-        parameters=vector, beats_asked=beats_max, steady_tol=steady_tol,
-        body={name: float(row[name]) for name in BODY_SIZE_NAMES if row.get(name) is not None})
-    if waveform:
-        result.waveform = waveform_frame(out["wave"], vector, code)
-    return result
+    body = {name: float(row[name]) for name in BODY_SIZE_NAMES if row.get(name) is not None}
+    return SimulationResult.from_run(out, row["valve_model"], vector, code, beats_max,
+                                     steady_tol, waveform, body)

@@ -28,11 +28,13 @@ from popsim.solver import (
 )
 from popsim.errors import InputError, PopsimWarning
 from popsim.model.cases import (
-    CASES, OPENING_PARAMETERS, angle_of_area_ratio, base_area_cm2, check_case,
+    OPENING_PARAMETERS, base_area_cm2, check_case, check_opening_area, open_to_area,
+    set_case_opening, set_opening_ratio,
 )
+from popsim.model.matrix import apply_timing_law, check_members, parameter_matrix
 from popsim.model.valve_models import valve_model_code
 from popsim.model.parameters import (
-    PARAMETER_INDEX, PARAMETER_TABLE, PARAMETERS, default_vector,
+    PARAMETER_INDEX, PARAMETERS, default_vector,
 )
 from popsim.model.defaults import (  # noqa: F401 (the cohort's defaults, used from here)
     CHUNK_SIZE, COHORT_ATOL, COHORT_RTOL, CUDA_CHUNK_SIZE, MAX_BEATS, MIN_BEATS,
@@ -85,9 +87,8 @@ class CohortRequest:
         if self.areas is not None:
             if not 1 <= len(self.areas) <= AREAS_LIMIT:
                 raise InputError("areas", f"1 to {AREAS_LIMIT} opening areas", len(self.areas))
-            if not all(0 < a <= 5.0 for a in self.areas):
-                bad = next(a for a in self.areas if not 0 < a <= 5.0)
-                raise InputError("areas", "opening areas in (0, 5] cm2", bad)
+            for area in self.areas:
+                check_opening_area(area, "areas")
             labels = [area_label(a) for a in self.areas]
             if len(set(labels)) < len(labels):
                 twice = next(a for a, name in zip(self.areas, labels) if labels.count(name) > 1)
@@ -200,99 +201,47 @@ class Members:
 
 
 def set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
-                columns: slice, field: str = "areas") -> None:
-    """Aortic opening of the members in ``columns``: drawn in the grade's band (A_r for M1,
-    theta_max,AO with each member's own annulus for M2/M3), or the paper's case. An area
-    above a member's A_base is refused as the option ``field`` (the sweep's areas, or the
-    sensitivity analysis' area)."""
-    n = params[:, columns].shape[1]
+                field: str = "areas") -> None:
+    """Aortic opening of the members of params[parameter, member] (a group's columns): the
+    paper's case, the sweep's area (an area above a member's A_base is refused as the option
+    ``field``: the sweep's areas, or the sensitivity analysis' area), or an area drawn in the
+    grade's band for each member's own annulus."""
     if group.startswith("case "):
-        _, _, ar_max, theta_max = CASES[int(group.split()[1])]
-        params[PARAMETER_INDEX["ar_max_ao"], columns] = ar_max
-        params[PARAMETER_INDEX["theta_max_ao"], columns] = theta_max
+        set_case_opening(params, int(group.split()[1]))
         return
-    d_base = params[PARAMETER_INDEX["d_base_ao"], columns]
-    a_base = math.pi * (0.1 * d_base) ** 2 / 4
     if group.startswith("area "):
-        area = float(group.split()[1])
-        if np.any(area > a_base):
-            raise InputError(field, f"at most every member's A_base (the smallest annulus, "
-                             f"{d_base.min():.1f} mm, opens to {a_base.min():.2f} cm2)", area)
-        ratio = np.full(n, area) / a_base
-        band = ()
-    else:
-        band = GRADES[group]
-    if band == ():
-        pass
-    elif band is None:
-        ratio = np.ones(n)
-    else:
-        area = rng.uniform(band[0], band[1], n)
-        if np.any(area > a_base):
-            raise InputError("d_base_ao", f"large enough for the {group} band (an annulus "
-                             f"below {math.sqrt(4 * band[1] / math.pi) * 10:.1f} mm cannot open "
-                             f"to {band[1]} cm2)")
-        ratio = area / a_base
-    set_opening_ratio(params, ratio, columns)
+        open_to_area(params, float(group.split()[1]), field)
+        return
+    band = GRADES[group]
+    if band is None:
+        set_opening_ratio(params, np.ones(params.shape[1]))
+        return
+    area = rng.uniform(band[0], band[1], params.shape[1])
+    a_base = base_area_cm2(params[PARAMETER_INDEX["d_base_ao"]])
+    if np.any(area > a_base):
+        raise InputError("d_base_ao", f"large enough for the {group} band (an annulus "
+                         f"below {math.sqrt(4 * band[1] / math.pi) * 10:.1f} mm cannot open "
+                         f"to {band[1]} cm2)")
+    set_opening_ratio(params, area / a_base)
 
 
-def set_opening_ratio(params: np.ndarray, ratio: np.ndarray, columns: slice) -> None:
-    """Aortic opening of the members in ``columns`` at area ratio A_r = area / A_base: Ar_max
-    for M1, theta_max,AO for M2 and M3 (MODEL.md, Area ratio and stenosis)."""
-    theta_ref = params[PARAMETER_INDEX["theta_reference"], columns]
-    params[PARAMETER_INDEX["ar_max_ao"], columns] = ratio
-    one_minus_cos = np.sqrt(ratio) * (1 - np.cos(np.radians(theta_ref)))
-    params[PARAMETER_INDEX["theta_max_ao"], columns] = np.degrees(np.arccos(1 - one_minus_cos))
-
-
-def set_activation_timing(params: np.ndarray, timing: ActivationTiming, male: np.ndarray,
-                          spread: np.ndarray, columns: slice, sets: dict[str, float]) -> None:
-    """t1_fraction and t2_fraction of the members in ``columns`` from their heart period and
-    sex by the definition's timing law (cohorts/timing.py), unless --set fixes them."""
-    period = params[PARAMETER_INDEX["heart_period"], columns]
-    t1, t2 = timing.fractions(period, male, spread)
-    outside = ((t1 <= 0.0) & ("t1_fraction" not in sets)) | ((t2 >= 1.0)
-                                                              & ("t2_fraction" not in sets))
-    if outside.any():
-        # the law fails at the fastest rates: the member with the shortest period is named
-        worst = np.flatnonzero(outside)[np.argmin(period[outside])]
-        at = (f"at {60.0 / period[worst]:.0f} beats/min (heart_period {period[worst]:g} s) it "
-              f"gives T1 = {t1[worst]:.2f} T and T2 = {t2[worst]:.2f} T")
-        if "heart_period" in sets:
-            raise InputError("heart_period", "a period at which the cohort definition's timing "
-                             "law puts the contraction inside the beat (0 < T1 < T2 < T); "
-                             f"{at}; --set t1_fraction and t2_fraction as well to fix the "
-                             "timing by hand", float(period[worst]))
-        raise InputError("timing", "a law that puts the contraction inside the beat "
-                         f"(0 < T1 < T2 < T) for every member; {at}")
-    for name, values in (("t1_fraction", t1), ("t2_fraction", t2)):
-        if name not in sets:
-            params[PARAMETER_INDEX[name], columns] = values
-
-
-def check_members(params: np.ndarray) -> None:
-    """Every member's parameters in range (vectorised check_vector): one line names the first
-    parameter out of range and how many members it affects."""
-    for param, row in zip(PARAMETER_TABLE, params):
-        ok = param.allows(row)
-        if not ok.all():
-            raise InputError(param.name, f"in {param.range_text} for every member "
-                             f"({(~ok).sum()} outside)", float(row[~ok][0]))
-    get = lambda name: params[PARAMETER_INDEX[name]]  # noqa: E731
-    closed = get("theta_min_ao") >= get("theta_max_ao")
-    if closed.any():
-        raise InputError("theta_min_ao", "below the stop angle of the requested aortic opening "
-                         f"for every member ({closed.sum()} members open to theta_max_ao "
-                         f"{get('theta_max_ao')[closed].min():.1f} deg or less, at or below "
-                         "their closed stop)", float(get("theta_min_ao")[closed][0]))
-    for v in layout.VALVE_NAMES:
-        if np.any(get(f"theta_min_{v}") >= get(f"theta_max_{v}")):
-            raise InputError(f"theta_min_{v}", f"below theta_max_{v} for every member")
-    for v in ("ao", "po"):
-        if np.any(get(f"d_sinus_{v}") <= get(f"d_base_{v}")):
-            raise InputError(f"d_sinus_{v}", f"above d_base_{v} for every member")
-    if np.any(get("t1_fraction") >= get("t2_fraction")):
-        raise InputError("t1_fraction", "below t2_fraction for every member")
+def set_activation_timing(params: np.ndarray, timing: ActivationTiming, male,
+                          spread, sets: dict[str, float]) -> None:
+    """t1_fraction and t2_fraction of the members of params[parameter, member] by the
+    definition's timing law (popsim.model.matrix.apply_timing_law), unless --set fixes them;
+    a member whose contraction the law puts outside the beat is refused."""
+    law = apply_timing_law(params, timing, male, spread, sets)
+    if not law.outside.any():
+        return
+    period = params[PARAMETER_INDEX["heart_period"]]
+    worst, at = law.failure(period)
+    if "heart_period" in sets:
+        raise InputError("heart_period", "a period at which the cohort definition's timing "
+                         "law puts the contraction inside the beat (0 < T1 < T2 < T); "
+                         f"{at}; --set t1_fraction and t2_fraction as well to fix the "
+                         "timing by hand", float(period[worst]))
+    raise InputError("timing", "a law that puts the contraction inside the beat "
+                     f"(0 < T1 < T2 < T) for every member; {at}")
 
 
 def circulating_volume(states: np.ndarray, params: np.ndarray) -> np.ndarray:
@@ -319,19 +268,13 @@ class NominalFailed(RuntimeError):
 def nominal_limit_cycle(request: CohortRequest, group: str) -> np.ndarray:
     """State at a beat start on the limit cycle of the paper's patient with this group's
     opening (the grade's mid-band area), run NOMINAL_BEATS beats."""
-    vector = default_vector()
-    for name, value in request.sets.items():
-        vector[PARAMETER_INDEX[name]] = value
+    vector = parameter_matrix(1, sets=request.sets)[:, 0]
     if group.startswith("case "):
-        _, _, ar_max, theta_max = CASES[int(group.split()[1])]
-        vector[PARAMETER_INDEX["ar_max_ao"]] = ar_max
-        vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
+        set_case_opening(vector, int(group.split()[1]))
     else:
         mid = float(group.split()[1]) if group.startswith("area ") else band_midpoint(group)
         a_base = base_area_cm2(vector[PARAMETER_INDEX["d_base_ao"]])
-        ratio = 1.0 if mid is None else min(mid / a_base, 1.0)
-        vector[PARAMETER_INDEX["ar_max_ao"]] = ratio
-        vector[PARAMETER_INDEX["theta_max_ao"]] = angle_of_area_ratio(ratio)
+        set_opening_ratio(vector, 1.0 if mid is None else min(mid / a_base, 1.0))
     out = run_member_with_waveform(vector, request.valve_code, request.settings, NOMINAL_BEATS)
     if out["status"][0] != layout.STATUS_OK:
         raise NominalFailed(f"the nominal patient of {group} did not run "
@@ -474,7 +417,7 @@ def sample_members(request: CohortRequest) -> Members:
     nominal = default_vector()
     groups = request.groups
     total = request.size
-    params = np.tile(nominal[:, None], (1, total))
+    params = np.empty((len(nominal), total))
     male = np.zeros(total, dtype=bool)
     group = np.empty(total, dtype=object)
     body = {name: np.empty(total) for name in BODY_SIZE_NAMES}
@@ -488,13 +431,11 @@ def sample_members(request: CohortRequest) -> Members:
         male[columns] = sex
         for quantity, column in sizes.items():
             body[quantity][columns] = column
-        for pname, column in values.items():
-            params[PARAMETER_INDEX[pname], columns] = column
-        for pname, value in request.sets.items():
-            params[PARAMETER_INDEX[pname], columns] = value
+        own = parameter_matrix(request.n, values, request.sets)
         if timing is not None:
-            set_activation_timing(params, timing, sex, spread, columns, request.sets)
-        set_opening(params, name, rng, columns)
+            set_activation_timing(own, timing, sex, spread, request.sets)
+        set_opening(own, name, rng)
+        params[:, columns] = own
         group[columns] = name
     check_members(params)
     return Members(params, np.full((total, layout.N_STATES), np.nan), group.astype(str), male,

@@ -34,7 +34,7 @@ from popsim.patient.echo import ECHO_COLUMNS, echo_measures
 from popsim.solver import status_detail, status_name
 from popsim.errors import InputError, PopsimWarning
 from popsim.io.guard import PARTS_SUFFIX
-from popsim.io.files import atomic_path, provenance, write_table_atomically
+from popsim.io.files import atomic_path, popsim_metadata, write_table_atomically
 from popsim.model.cases import CASES, base_area_cm2
 from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES
 from popsim.model.tables import COUNTER_NAMES, STATES, SUMMARY_NAMES
@@ -271,13 +271,7 @@ class ChunkStore:
 
 
 def output_metadata(request: CohortRequest, command: str | None = None) -> dict[str, str]:
-    meta = {f"popsim.{k}": v for k, v in provenance().items()}
-    if command is not None:
-        meta["popsim.command"] = command
-    meta.update({
-        "popsim.units": json.dumps(column_units()),
-        "popsim.cohort_definition": request.spec.text,
-        "popsim.seed": str(request.seed),
-        "popsim.request": json.dumps(describe(request)),
-    })
-    return meta
+    """A cohort file's metadata: provenance, units, the definition, the seed and the request
+    (popsim.io.files.popsim_metadata)."""
+    return popsim_metadata({"units": column_units(), "cohort_definition": request.spec.text,
+                            "seed": str(request.seed), "request": describe(request)}, command)
