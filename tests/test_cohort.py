@@ -117,12 +117,12 @@ def test_resume_refuses_a_different_request(tmp_path):
     out = tmp_path / "x.parquet"
     parts = out.with_name(out.name + ".parts")
     store_request = CohortRequest(n=4, grade="mild", chunk_size=2, seed=1, valve="M1")
-    from popsim.virtual_cohort.rows import ChunkStore
-    ChunkStore(out, store_request, resume=False)
+    from popsim.io.chunks import ChunkStore
+    ChunkStore(out, store_request.fingerprint(), resume=False)
     assert parts.exists()
     other = CohortRequest(n=4, grade="mild", chunk_size=2, seed=2, valve="M1")
     with pytest.raises(InputError, match="seed"):
-        ChunkStore(out, other, resume=True)
+        ChunkStore(out, other.fingerprint(), resume=True)
 
 
 def assert_member_reproduces_its_row(out, index):

@@ -289,9 +289,11 @@ def test_without_dask_installed_the_error_says_how_to_install_it(tmp_path):
 
 
 def test_a_local_run_does_not_import_dask(tmp_path):
-    code = ("import sys; from popsim import cli; from pathlib import Path; "
-            "cli._run_request(dict(n=2, grade='severe'), 'M1', 0, None, [], "
-            "Path(sys.argv[1]), False, None, 1e-3, 3, 1e-5, 1e-7, 'limit-cycle', 2, True); "
+    code = ("import sys; from popsim import cli; from popsim.api import RunRequest; "
+            "from pathlib import Path; "
+            "cli._run_request(RunRequest(dict(n=2, grade='severe'), valve='M1', "
+            "steady_tol=1e-3, max_beats=3, start='limit-cycle', chunk_size=2, "
+            "out=Path(sys.argv[1])), True); "
             "assert 'distributed' not in sys.modules and 'dask' not in sys.modules")
     run = subprocess.run([sys.executable, "-c", code, str(tmp_path / "a.parquet")],
                          capture_output=True, text=True, timeout=300,

@@ -21,7 +21,7 @@ from popsim.cohorts.spec import parse_spec
 from popsim.virtual_cohort.members import CohortRequest, build_members, sample_members
 from popsim.errors import InputError, PopsimWarning
 from popsim.io.guard import OutputLock, check_unlocked, lock_path
-from popsim.virtual_cohort.rows import parts_directory
+from popsim.io.chunks import parts_directory
 from popsim.virtual_cohort.run import run_to_parquet
 
 
@@ -203,8 +203,8 @@ def interrupted_run(tmp_path, chunks_kept):
     whole = pd.read_parquet(out)
     parts = parts_directory(out)
     parts.mkdir()
-    from popsim.virtual_cohort.rows import ChunkStore
-    ChunkStore(out, request, resume=True)  # writes the manifest
+    from popsim.io.chunks import ChunkStore
+    ChunkStore(out, request.fingerprint(), resume=True)  # writes the manifest
     for index in range(chunks_kept):
         lo, hi = 2 * index, 2 * index + 2
         pq.write_table(pq.read_table(out).slice(lo, hi - lo), parts / f"chunk-{index:06d}.parquet")

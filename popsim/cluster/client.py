@@ -193,8 +193,9 @@ def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
     out = Path(out)
     if members is None:
         members = prepare_dask_run(request, out, resume)
-    with _warm_workers(client), OutputLock(out, command):  # before anything is written: a
-        store = DatasetStore(out, request, resume)  # cluster that cannot run leaves no trace
+    # the workers warmed before anything is written: a cluster that cannot run leaves no trace
+    with _warm_workers(client), OutputLock(out, command):
+        store = DatasetStore(out, request.fingerprint(), resume)
         start_members(request, members, progress)
         _run_partitions(request, members, store, client, progress, command, threads)
     return out

@@ -2,7 +2,7 @@
 
 While the run goes on, ``OUT.parts/`` holds ``part-NNNNNN.parquet`` files (each written to a
 temporary name and renamed, so a kill never leaves half a partition) beside the same manifest
-as a local run's chunks (popsim.virtual_cohort.rows.ChunkStore), so ``--resume`` keeps what is
+as a local run's chunks (popsim.io.chunks.ChunkStore), so ``--resume`` keeps what is
 there. At the end the directory gets the dataset's ``_common_metadata`` (the schema with
 popsim's metadata) and ``_metadata`` (that schema plus every partition's row groups) and is
 renamed to ``OUT``: a directory under the final name is always complete. Partition files are
@@ -20,7 +20,7 @@ import pyarrow.parquet as pq
 
 from popsim.errors import InputError
 from popsim.io.files import PARTS_PATTERN, REQUEST_KEY, atomic_path, part_name
-from popsim.virtual_cohort.rows import MANIFEST, ChunkStore
+from popsim.io.chunks import MANIFEST, ChunkStore
 
 COMMON_METADATA = "_common_metadata"
 METADATA = "_metadata"

@@ -1,7 +1,8 @@
 """Virtual cohorts: the request (CohortRequest), its members sampled from the cohort
 definition (sample_members), their starts near the limit cycle, and the chunks they run in to
-a periodic steady state (run_chunks). popsim.virtual_cohort.rows builds and stores the rows and
-popsim.virtual_cohort.run writes the file."""
+a periodic steady state (run_chunks); the parameter matrix itself is assembled by
+popsim.model.matrix. popsim.virtual_cohort.rows builds the rows, popsim.io.chunks keeps the
+finished chunks and popsim.virtual_cohort.run writes the file."""
 
 from __future__ import annotations
 

@@ -9,7 +9,8 @@ from popsim.virtual_cohort.members import (
 )
 from popsim.io.guard import RUN_SIBLINGS, OutputLock, check_parquet_target, check_unlocked
 from popsim.progress import Progress
-from popsim.virtual_cohort.rows import ChunkStore, chunk_table, output_metadata
+from popsim.io.chunks import ChunkStore
+from popsim.virtual_cohort.rows import chunk_table, output_metadata
 
 
 def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:
@@ -27,7 +28,7 @@ def prepare_run(request: CohortRequest, out: Path, resume: bool,
     if store.layout == "file":
         check_parquet_target(out, beside=RUN_SIBLINGS)
     check_unlocked(out)
-    store.check(out, request, resume)
+    store.check(out, request.fingerprint(), resume)
     return sample_members(request)
 
 
@@ -43,7 +44,7 @@ def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
     if members is None:
         members = prepare_run(request, out, resume)
     with OutputLock(out, command):
-        store = ChunkStore(out, request, resume)
+        store = ChunkStore(out, request.fingerprint(), resume)
         bounds = chunk_bounds(request)
         done = store.done(bounds)
         progress = progress or Progress(request.size, quiet=True)

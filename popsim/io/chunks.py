@@ -1,0 +1,157 @@
+"""A run's finished chunks on disk, so that an interrupted run loses nothing and resumes.
+
+While a run goes on, every finished chunk is a complete Parquet file of its own in
+``OUT.parts/`` (written to a temporary name and renamed, so a kill never leaves half a chunk),
+next to a manifest with the run's fingerprint (everything that decides its rows). At the end
+the chunks become the row groups of ``OUT``, written to a temporary file and renamed into
+place: a file under the final name is always complete. A resume reads the manifest, keeps the
+chunks already there and computes the rest. The store knows tables and fingerprints, not what
+made them.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from popsim.errors import InputError, PopsimWarning
+from popsim.io.files import atomic_path, write_table_atomically
+from popsim.io.guard import PARTS_SUFFIX
+
+MANIFEST = "manifest.json"
+
+
+def parts_directory(out: Path) -> Path:
+    return Path(out).with_name(Path(out).name + PARTS_SUFFIX)
+
+
+class ChunkStore:
+    """The ``OUT.parts/`` directory of a run in progress."""
+
+    # What OUT becomes: "file" (this store: one Parquet file) or "dataset" (the Dask run's
+    # directory, popsim.cluster.dataset). Recorded in the manifest only when not "file", so a local
+    # manifest reads as before; a resume by the other kind of run is refused by name.
+    layout = "file"
+    pattern = "chunk-*.parquet"
+
+    def __init__(self, out: Path, fingerprint: dict, resume: bool):
+        """Take over ``OUT.parts/`` (the caller holds OUT's lock): keep it for a resume of
+        the run whose ``fingerprint`` (everything that decides the rows) is recorded there,
+        start it afresh where nothing of value is in it."""
+        self.out = Path(out)
+        self.dir = parts_directory(self.out)
+        self.fingerprint = self.fingerprint_of(fingerprint)
+        keep = self.check(self.out, fingerprint, resume)
+        if self.dir.exists() and not keep:
+            shutil.rmtree(self.dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        manifest = self.dir / MANIFEST
+        if not manifest.exists():
+            with atomic_path(manifest) as tmp:
+                tmp.write_text(json.dumps(self.fingerprint, indent=1, sort_keys=True))
+
+    @classmethod
+    def fingerprint_of(cls, fingerprint: dict) -> dict:
+        """The run's fingerprint as the manifest records it (with this store's layout)."""
+        return fingerprint if cls.layout == "file" else {**fingerprint, "layout": cls.layout}
+
+    @classmethod
+    def saved_parts(cls, out: Path) -> list[Path]:
+        folder = parts_directory(out)
+        return sorted(folder.glob(cls.pattern)) if folder.is_dir() else []
+
+    @classmethod
+    def check_parts(cls, out: Path, resume: bool) -> None:
+        parts = parts_directory(out)
+        if parts.exists() and not parts.is_dir():
+            raise InputError("out", f"a path whose {parts.name} is free (it is a file)", str(out))
+        if cls.saved_parts(out) and not resume:
+            raise InputError("resume", f"given to continue the interrupted run in {parts} "
+                             "(or remove that directory to start again)")
+
+    @classmethod
+    def check(cls, out: Path, fingerprint: dict, resume: bool) -> bool:
+        """Whether ``OUT.parts/`` is to be kept (a resume of this run with saved chunks),
+        or an InputError saying why the run cannot start. Reads only."""
+        out = Path(out)
+        folder = parts_directory(out)
+        cls.check_parts(out, resume)
+        if not resume:
+            return False
+        if not folder.exists():
+            if out.exists():
+                raise InputError("resume", f"an interrupted run: {out} is already complete")
+            return False
+        saved = cls.saved_parts(out)
+        manifest = folder / MANIFEST
+        try:
+            recorded = json.loads(manifest.read_text())
+            if not isinstance(recorded, dict):
+                raise ValueError("not a JSON object")
+        except FileNotFoundError:
+            if not saved:
+                return False
+            raise InputError("resume", f"a run whose manifest is there: {folder} holds "
+                             f"{len(saved)} saved chunks but no {MANIFEST}, so the request "
+                             "that made them is unknown (remove that directory to start "
+                             "again)") from None
+        except (OSError, ValueError) as err:
+            if not saved:
+                return False
+            raise InputError("resume", f"a run with a readable manifest: {manifest} is "
+                             f"damaged ({err}; remove {folder} to start again)") from None
+        if recorded.get("layout", "file") != cls.layout:
+            started = "dask" if recorded.get("layout") == "dataset" else "local"
+            raise InputError("scheduler", f"{started} to resume the run in {folder} (it "
+                             f"was started with --scheduler {started})")
+        for key, value in cls.fingerprint_of(fingerprint).items():
+            if json.dumps(recorded.get(key), sort_keys=True) != json.dumps(value,
+                                                                           sort_keys=True):
+                raise InputError("resume", f"the same request as the run in {folder} "
+                                 f"({key} was {recorded.get(key)!r})", value)
+        return True
+
+    def path(self, index: int) -> Path:
+        return self.dir / f"chunk-{index:06d}.parquet"
+
+    def done(self, bounds: list[tuple[int, int]]) -> set[int]:
+        """The chunks already saved whole; a damaged one (unreadable, or with the wrong row
+        count) is removed, named in a warning, and computed again."""
+        done, damaged = set(), []
+        for index, (lo, hi) in enumerate(bounds):
+            path = self.path(index)
+            if not path.exists():
+                continue
+            try:
+                whole = pq.read_metadata(path).num_rows == hi - lo
+            except (OSError, pa.ArrowInvalid):
+                whole = False
+            if whole:
+                done.add(index)
+            else:
+                damaged.append(path.name)
+                path.unlink()
+        if damaged:
+            warnings.warn(f"{len(damaged)} saved parts of {self.dir} were damaged and are "
+                          f"computed again: {', '.join(damaged[:5])}"
+                          + (" ..." if len(damaged) > 5 else ""), PopsimWarning, stacklevel=2)
+        return done
+
+    def save(self, index: int, table: pa.Table) -> None:
+        write_table_atomically(table, self.path(index))
+
+    def finish(self, n_chunks: int, metadata: dict[str, str]) -> None:
+        """All chunks as the row groups of the final file, renamed into place."""
+        first = pq.read_table(self.path(0))
+        schema = first.schema.with_metadata({k.encode(): v.encode()
+                                             for k, v in metadata.items()})
+        with atomic_path(self.out) as tmp, pq.ParquetWriter(tmp, schema) as writer:
+            for i in range(n_chunks):
+                table = first if i == 0 else pq.read_table(self.path(i))
+                writer.write_table(table.cast(schema), row_group_size=max(table.num_rows, 1))
+        shutil.rmtree(self.dir)
