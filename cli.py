@@ -22,6 +22,7 @@ from popsim._version import __version__
 from popsim.cohorts.grades import GRADES
 from popsim.devices import DEVICES
 from popsim.model import defaults
+from popsim.model.parameters import PARAMETER_SETS
 from popsim.model.valve_models import VALVE_MODEL_TABLE
 
 
@@ -58,9 +59,9 @@ def _choices(name: str, values) -> type[enum.Enum]:
 Valve = _choices("Valve", (model.name for model in VALVE_MODEL_TABLE))
 Grade = _choices("Grade", [*GRADES, "all"])
 Method = _choices("Method", defaults.METHOD_NAMES)
-ParameterSet = _choices("ParameterSet", ("default", "as_printed"))
+ParameterSet = _choices("ParameterSet", PARAMETER_SETS)
 Start = _choices("Start", defaults.START_STRATEGIES)
-Scheduler = _choices("Scheduler", ("local", "dask"))
+Scheduler = _choices("Scheduler", defaults.SCHEDULERS)
 Device = _choices("Device", DEVICES)
 PlotKind = _choices("PlotKind", ("gradient-area", "distributions", "waveforms", "sobol"))
 

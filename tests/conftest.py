@@ -19,8 +19,8 @@ def independent_reference():
     return json.loads((DATA / "independent_reference.json").read_text())
 
 
-# Fuzz profiles (tests/test_fuzz.py): a bounded one for every run, a long one by hand:
-#   POPSIM_FUZZ=long python -m pytest -q tests/test_fuzz.py
+# Fuzz profiles (tests/interface/test_fuzz.py): a bounded one for every run, a long one by hand:
+#   POPSIM_FUZZ=long python -m pytest -q tests/interface/test_fuzz.py
 from hypothesis import HealthCheck, settings  # noqa: E402
 
 settings.register_profile("ci", max_examples=150, deadline=None, derandomize=True,

@@ -29,9 +29,9 @@ from popsim.virtual_cohort.members import CohortRequest, Members, start_members
 from popsim.progress import Progress
 from popsim.cluster.dataset import DatasetStore, check_replaceable
 from popsim.errors import InputError
+from popsim.model.defaults import SCHEDULERS
 from popsim.virtual_cohort.rows import output_metadata
 
-SCHEDULERS = ("local", "dask")
 ADDRESS_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
 CONNECT_TIMEOUT = "5s"       # a scheduler answers in milliseconds; a wrong address fails fast
 PLUGIN_NAME = "popsim-warm-kernels"

@@ -15,3 +15,5 @@ METHOD_NAMES = ("tsit5", "rk4")
 START_STRATEGIES = ("fitted", "limit-cycle", "paper")
 CHUNK_SIZE = 250
 CUDA_CHUNK_SIZE = 100_000  # a GPU keeps tens of thousands of members in flight at once
+# where a cohort runs: this process, or the partitions on a Dask cluster (popsim.cluster)
+SCHEDULERS = ("local", "dask")

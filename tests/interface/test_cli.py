@@ -133,5 +133,5 @@ def test_a_positional_argument_is_named_as_such(tmp_path):
 
 
 def test_the_cli_imports_no_private_typer_module():
-    source = (Path(__file__).resolve().parents[1] / "cli.py").read_text()
+    source = (Path(__file__).resolve().parents[2] / "cli.py").read_text()
     assert "typer._" not in source

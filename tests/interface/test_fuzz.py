@@ -5,7 +5,7 @@ Every outcome must be a normal run or one line on stderr with exit code 2, and a
 no file or directory behind. The "ci" profile (tests/conftest.py) runs a bounded, derandomised
 number of examples; the "long" one 10,000 of each, by hand:
 
-    POPSIM_FUZZ=long python -m pytest -q tests/test_fuzz.py
+    POPSIM_FUZZ=long python -m pytest -q tests/interface/test_fuzz.py
 
 Values are drawn so that a request that is valid stays small (1-3 members; --n is always
 given, its default is 10,000): the junk they are mixed with is out of range, malformed or huge,
@@ -282,7 +282,7 @@ def test_fuzz_mutated_default_definition(text):
 
 
 # ---------------------------------------------------------------- calibration files
-PATIENT_EXAMPLE = (Path(__file__).resolve().parents[1] / "docs" / "examples"
+PATIENT_EXAMPLE = (Path(__file__).resolve().parents[2] / "docs" / "examples"
                    / "acc_low_flow_case.toml")
 OBSERVABLE_NAMES = [o.name for o in OBSERVABLES]
 MEASUREMENT = st.one_of(

@@ -1,0 +1,51 @@
+"""The library's shape: popsim/ in stage folders with few modules at its top, and functions
+that read in one screen (the kernels aside, whose loops stay whole for Numba)."""
+
+import ast
+
+from helpers import ROOT
+
+FUNCTION_LINES = 60   # a function longer than this does more than one job
+TOP_MODULES = 10      # at most this many modules directly in popsim/
+SUBPACKAGES = 5       # at least this many stage folders
+
+
+def python_sources():
+    """popsim's own Python files outside kernels/: the package, cohorts/ and cli.py."""
+    files = [ROOT / "cli.py", *(ROOT / "cohorts").rglob("*.py")]
+    files += [path for path in (ROOT / "popsim").rglob("*.py")
+              if not path.is_symlink() and "kernels" not in path.relative_to(ROOT).parts]
+    return sorted(set(files))
+
+
+def long_functions(files, limit: int = FUNCTION_LINES):
+    """(lines, file name, function) of every function in ``files`` longer than ``limit`` lines,
+    signature and docstring included."""
+    found = []
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > limit:
+                    found.append((lines, path.name, node.name))
+    return sorted(found, reverse=True)
+
+
+def test_no_function_outside_the_kernels_is_longer_than_one_screen():
+    assert long_functions(python_sources()) == []
+
+
+def test_the_length_check_finds_a_function_one_line_too_long(tmp_path):
+    source = tmp_path / "long.py"
+    source.write_text("def long():\n" + "    x = 1\n" * FUNCTION_LINES
+                      + "\n\ndef short():\n    pass\n")
+    assert long_functions([source]) == [(FUNCTION_LINES + 1, "long.py", "long")]
+
+
+def test_popsim_is_in_stage_folders():
+    package = ROOT / "popsim"
+    modules = [p.name for p in package.glob("*.py")]
+    folders = [p.name for p in package.iterdir()
+               if p.is_dir() and not p.is_symlink() and (p / "__init__.py").is_file()]
+    assert len(modules) <= TOP_MODULES, sorted(modules)
+    assert len(folders) >= SUBPACKAGES, sorted(folders)
