@@ -24,8 +24,8 @@ from popsim.kernels import layout as L
 from rosenbrock import rosenbrock_beats, tableau_args  # research/rosenbrock.py, beside this
 from popsim.bench.comparison import state_error
 from popsim.solver import SolverSettings, run_cohort
-from popsim.model.cases import CASES
-from popsim.model.parameters import PARAMETER_INDEX, default_vector
+from popsim.model.cases import set_case_opening
+from popsim.model.parameters import default_vector
 
 BEATS = 10
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
@@ -34,9 +34,7 @@ MATCHED_ERRORS = (1e-4, 1e-5)
 
 def case_vector(case: int) -> np.ndarray:
     vector = default_vector()
-    _, _, ar_max, theta_max = CASES[case]
-    vector[PARAMETER_INDEX["ar_max_ao"]] = ar_max
-    vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
+    set_case_opening(vector, case)
     return vector
 
 

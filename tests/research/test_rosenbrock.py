@@ -78,6 +78,7 @@ def test_order_three_with_any_w_matrix(jacobian):
     assert observed_order(ROS34PW2.b_embedded, jac) == pytest.approx(2.0, abs=0.3)
 
 
+@pytest.mark.slow  # compiles the research step's kernels
 def test_valve_model_1_kernel_matches_a_tight_tsit5_reference():
     p = default_vector()
     reference = run_member_with_waveform(p, L.M1, SolverSettings(rtol=1e-10, atol=1e-12),

@@ -11,8 +11,8 @@ from popsim.bench.comparison import state_error
 from popsim.solver import SolverSettings, run_cohort
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants
-from popsim.model.cases import CASES
-from popsim.model.parameters import PARAMETER_INDEX, default_vector
+from popsim.model.cases import set_case_opening
+from popsim.model.parameters import default_vector
 
 sys.path.insert(0, str(ROOT / "research"))  # an experiment, outside the package
 from rkc import rkc_beats  # noqa: E402
@@ -22,12 +22,11 @@ BEATS = 2
 
 def case_3() -> np.ndarray:
     vector = default_vector()
-    _, _, ar_max, theta_max = CASES[3]
-    vector[PARAMETER_INDEX["ar_max_ao"]] = ar_max
-    vector[PARAMETER_INDEX["theta_max_ao"]] = theta_max
+    set_case_opening(vector, 3)
     return vector
 
 
+@pytest.mark.slow  # compiles the research step's kernels
 @pytest.mark.parametrize("valve", [L.M1, L.M3])
 def test_rkc_converges_to_tsit5_and_lands_its_leaflets(valve):
     vector = case_3()
