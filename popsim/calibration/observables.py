@@ -9,6 +9,9 @@ import numpy as np
 import pandas as pd
 
 from popsim.errors import InputError
+from popsim.model.parameters import PARAMETER_INDEX
+from popsim.model.tables import SUMMARY_NAMES
+from popsim.patient.echo import echo_measures
 
 
 @dataclass(frozen=True)
@@ -101,3 +104,19 @@ def observed(table: pd.DataFrame, names) -> np.ndarray:
     if missing:
         raise InputError("RESULTS", f"a popsim cohort table (column {missing[0]} is missing)")
     return np.column_stack([observable(n).values(table) for n in names])
+
+
+def model_frame(summaries: np.ndarray, params: np.ndarray, height_cm, weight_kg
+                ) -> pd.DataFrame:
+    """What the observables read of members run as a cohort: their beat summaries
+    [member, summary], heart period and sinus diameter (from params[parameter, member]), body
+    size, and the clinical columns an echo reads from them (popsim.patient.echo)."""
+    frame = pd.DataFrame(summaries, columns=SUMMARY_NAMES)
+    for name in ("heart_period", "d_sinus_ao"):
+        frame[name] = params[PARAMETER_INDEX[name]]
+    frame["height_cm"] = height_cm
+    frame["weight_kg"] = weight_kg
+    echo = echo_measures(frame)
+    for name in echo.columns:
+        frame[name] = echo[name].to_numpy()
+    return frame

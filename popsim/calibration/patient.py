@@ -34,7 +34,7 @@ import pyarrow as pa
 
 from popsim.calibration.fields import known_keys, known_tables, number, parse_toml, read_text
 from popsim.calibration.observables import (
-    MIN_RELATIVE_SD, OBSERVABLE_INDEX, check_plausible, observable,
+    MIN_RELATIVE_SD, OBSERVABLE_INDEX, check_plausible, model_frame, observable,
 )
 from popsim.cohorts.copula import (
     cholesky_factor, copula_uniforms, log_copula_density, log_scale, normal_quantile,
@@ -42,7 +42,6 @@ from popsim.cohorts.copula import (
 )
 from popsim.cohorts.sampler import draw_distribution, parameter_values
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, load_spec
-from popsim.patient.echo import echo_measures
 from popsim.solver import run_cohort
 from popsim.errors import InputError, RunFailed
 from popsim.io.files import METADATA_PREFIX, with_metadata
@@ -233,7 +232,7 @@ class PatientModel:
         """The members of the rows of theta at steady state: a frame of the table's summary
         and clinical columns (and heart_period) and each row's kernel status (-1: invalid)."""
         params, valid = self.parameters(theta)
-        frame = pd.DataFrame(np.nan, index=range(theta.shape[0]), columns=SUMMARY_NAMES)
+        summaries = np.full((theta.shape[0], len(SUMMARY_NAMES)), np.nan)
         status = np.full(theta.shape[0], -1)
         rows = np.flatnonzero(valid)
         if rows.size:
@@ -241,21 +240,15 @@ class PatientModel:
                              STEADY_TOL, self.starts(theta[rows], params[:, rows]))
             self.evaluations += rows.size
             status[rows] = out["status"]
-            frame.loc[rows, SUMMARY_NAMES] = out["summaries"]
+            summaries[rows] = out["summaries"]
             good = out["status"] == layout.STATUS_OK
             self.archive_points.append(theta[rows][good])
             self.archive_states.append(out["ends"][good])
             if sum(len(a) for a in self.archive_points) > 4000:  # keep the recent ones
                 self.archive_points, self.archive_states = (self.archive_points[-50:],
                                                             self.archive_states[-50:])
-        frame["heart_period"] = params[PARAMETER_INDEX["heart_period"]]
-        frame["d_sinus_ao"] = params[PARAMETER_INDEX["d_sinus_ao"]]
-        frame["height_cm"] = self.patient.height_cm
-        frame["weight_kg"] = self.patient.weight_kg
-        echo = echo_measures(frame)
-        for name in echo.columns:
-            frame[name] = echo[name].to_numpy()
-        return frame, status
+        return model_frame(summaries, params, self.patient.height_cm,
+                           self.patient.weight_kg), status
 
     def log_likelihood(self, frame: pd.DataFrame, status: np.ndarray) -> np.ndarray:
         out = np.zeros(len(frame))

@@ -9,8 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from popsim.calibration.observables import OBSERVABLE_INDEX
-from popsim.patient.echo import echo_measures
+from popsim.calibration.observables import OBSERVABLE_INDEX, model_frame
 from popsim.solver import run_cohort
 from popsim.errors import InputError
 from popsim.kernels import layout
@@ -19,7 +18,7 @@ from popsim.model.matrix import apply_timing_law
 from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
 from popsim.virtual_cohort.rows import default_timing
 from popsim.analysis.statistics import member_weights, weighted_quantiles
-from popsim.model.tables import STATES, SUMMARY_NAMES
+from popsim.model.tables import STATES
 from popsim.io.columns import initial_state_column
 from popsim.model.valve_models import valve_model_code
 from popsim.virtual_cohort.members import (
@@ -123,14 +122,9 @@ def predict(table: pd.DataFrame, scenarios: list[Scenario]) -> pd.DataFrame:
         begin = conform_starts(starts, changed) if np.isfinite(starts).all() else None
         out = run_cohort(changed, code, cohort_settings(), MIN_BEATS, MAX_BEATS, STEADY_TOL,
                          begin)
-        frame = pd.DataFrame(out["summaries"], columns=SUMMARY_NAMES)
-        for name in ("heart_period", "d_sinus_ao"):
-            frame[name] = changed[PARAMETER_INDEX[name]]
-        for name in ("height_cm", "weight_kg"):
-            frame[name] = ok[name].to_numpy(float) if name in ok else np.nan
-        echo = echo_measures(frame)
-        for name in echo.columns:
-            frame[name] = echo[name].to_numpy()
+        body = [ok[name].to_numpy(float) if name in ok else np.nan
+                for name in ("height_cm", "weight_kg")]
+        frame = model_frame(out["summaries"], changed, *body)
         good = out["status"] == layout.STATUS_OK
         quantities = {name: OBSERVABLE_INDEX[name].values(frame) for name in PREDICTED}
         quantities[LV_SYSTOLIC] = frame[LV_SYSTOLIC].to_numpy(float)
