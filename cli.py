@@ -338,12 +338,9 @@ def simulate(
     if as_json:
         print(json.dumps({k: _finite_or_none(v) for k, v in record.items()}, allow_nan=False))
         return
-    if member is not None:
-        title = f"popsim {result.valve}, cohort member {member}"
-    else:
-        title = f"popsim {result.valve}, " + (f"case {case}" if area is None
-                                             else f"aortic opening {area:g} cm2")
-    _print_simulation(result, title, steady or member is not None)
+    what = f"cohort member {member}" if member is not None else (
+        f"case {case}" if area is None else f"aortic opening {area:g} cm2")
+    _print_simulation(result, f"popsim {result.valve}, {what}", steady or member is not None)
     if waveform is not None:
         print(f"waveform of the last beat: {waveform}")
 
@@ -383,9 +380,10 @@ def _print_simulation(result, title: str, steady: bool) -> None:
           "  (largest relative change of the summary from the beat before)")
 
 
-def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device):
+def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device, out):
     """The one-group request of a sensitivity analysis (its opening: an area, a grade's
-    middle area or a paper case) and the words that say where it is."""
+    middle area or a paper case) and the words that say where it is; ``out`` checked as the
+    indices' table."""
     from popsim.cohorts.grades import band_midpoint
     from popsim.cohorts.spec import load_spec
     from popsim.errors import InputError
@@ -394,7 +392,8 @@ def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device):
     if sum(x is not None for x in (area, grade, case)) != 1:
         raise InputError("area", "given, or --grade or --case instead (exactly one)")
     if area is not None:
-        check_opening_area(area, "area")
+        check_opening_area(area, "area", "")
+    _check_table_target(out)
     where = f"case {case}"
     if grade is not None:
         if grade.value == "all" or band_midpoint(grade.value) is None:
@@ -466,8 +465,21 @@ def cohort(
         grade_name = "severe"
     if out is None:
         out = Path(f"{grade_name}.parquet" if grade_name is not None else f"case-{case}.parquet")
+    _check_run(out, scheduler.value, address, workers, threads, device.value)
     _run_request(_run_options(dict(n=n, grade=grade_name, case=case), locals()), quiet,
                  scheduler.value, address, workers)
+
+
+def _check_run(out: Path, scheduler: str, address, workers, threads, device: str) -> None:
+    """Where and how a cohort or sweep runs: a .parquet output, the scheduler's options."""
+    from popsim.cluster.client import check_options
+    from popsim.errors import InputError
+    if out.suffix != ".parquet":
+        raise InputError("out", "a path ending in .parquet (for CSV, popsim export converts "
+                         "the Parquet file)", str(out))
+    check_options(scheduler, address, workers, threads)
+    if scheduler == "dask" and device != "cpu":
+        raise InputError("device", "cpu with --scheduler dask", device)
 
 
 def _run_options(kind: dict, options: dict):
@@ -486,18 +498,11 @@ def _run_request(run, quiet: bool, scheduler: str = "local", address: str | None
     """Run a cohort or sweep (popsim.api.RunRequest) here or on a Dask cluster, with its
     progress and the one-line report of what it runs."""
     from popsim.virtual_cohort.members import set_threads
-    from popsim.cluster.client import check_options
-    from popsim.errors import InputError
     from popsim.progress import Progress
     from popsim.virtual_cohort.run import run_to_parquet
 
     out, resume, threads, device = run.out, run.resume, run.threads, run.device
-    if out.suffix != ".parquet":
-        raise InputError("out", "a path ending in .parquet (for CSV, popsim export converts "
-                         "the Parquet file)", str(out))
-    check_options(scheduler, address, workers, threads)
-    if scheduler == "dask" and device != "cpu":
-        raise InputError("device", "cpu with --scheduler dask", device)
+    _check_run(out, scheduler, address, workers, threads, device)
     request = run.cohort_request()
     if scheduler == "dask":
         from popsim.cluster.client import prepare_dask_run
@@ -597,6 +602,7 @@ def sweep(
 ):
     """One cohort at a grid of aortic opening areas: one table, the area a column
     (area_cm2 exactly as asked), the same patient_id for the same patient at every area."""
+    _check_run(out, scheduler.value, address, workers, threads, device.value)
     _run_request(_run_options(dict(n=n, grade=None, areas=_parse_areas(areas)), locals()),
                  quiet, scheduler.value, address, workers)
 
@@ -669,8 +675,8 @@ def sensitivity(
         sobol_indices,
     )
 
-    _check_table_target(out)
-    request, where = _sensitivity_request(area, grade, case, valve, spec, set_, seed, device)
+    request, where = _sensitivity_request(area, grade, case, valve, spec, set_, seed, device,
+                                          out)
     set_threads(threads)
     names = parameters.split(",") if parameters else None
     problem = problem_from_spec(request.spec, names, tuple(request.sets))
@@ -691,6 +697,40 @@ def sensitivity(
     print(shown.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     _write_table(table, out)
     print(f"wrote {out}")
+
+
+def _results_figure(kind: str, results: Path, color_by: str | None, by: str | None):
+    """The figure of a results file: gradient-area, distributions or Sobol bars."""
+    from popsim.analysis.summaries import read_results
+    from popsim.errors import InputError
+    from popsim.plots import figures as plots
+    if kind == "gradient-area":
+        frame = read_results(results, ["status", "area_cm2", "ao_mean_gradient_mmhg",
+                                       "ao_peak_velocity_m_s"])
+        if color_by is not None and color_by not in frame.columns:
+            raise InputError("color-by", "a column of the results table", color_by)
+        return plots.gradient_vs_area(frame, color_by=color_by)
+    if kind == "distributions":
+        frame = read_results(results, ["status", "grade", "ao_mean_gradient_mmhg",
+                                       "ao_peak_velocity_m_s", "stroke_volume_ml",
+                                       "cardiac_output_l_min"])
+        if by is not None and by not in frame.columns:
+            raise InputError("by", "a column of the results table", by)
+        return plots.distributions(frame, by=by)
+    return plots.sobol_bars(read_results(results, ["output", "parameter", "S1", "ST"]))
+
+
+def _waveform_figure(valve, case: int, member: str | None):
+    """The last beat's PV loop and waveforms of the paper's case, or of a cohort member."""
+    from popsim.plots import figures as plots
+    if member is not None:
+        from popsim.virtual_cohort.member import simulate_member_row
+        result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
+    else:
+        from popsim.patient.simulate import simulate as run
+        result = run(valve=valve.value, case=case, waveform=True)
+        title = f"{valve.value}, case {case}"
+    return plots.waveforms(result.waveform, f"popsim {title}: last beat")
 
 
 @command("Figures: gradient-area, distributions, waveforms, Sobol.",
@@ -721,7 +761,6 @@ def plot(
     against area with the population band and guideline thresholds, distributions per
     group, PV loop and waveforms with valve opening and closing marked, Sobol indices."""
     from popsim.plots import figures as plots
-    from popsim.analysis.summaries import read_results
     from popsim.errors import InputError
     from popsim.io.guard import check_output_path
 
@@ -729,30 +768,10 @@ def plot(
     check_output_path(out, "out", plots.FORMATS)
     if kind.value != "waveforms" and results is None:
         raise InputError("RESULTS", f"a results file for {kind.value}")
-    if kind.value == "gradient-area":
-        frame = read_results(results, ["status", "area_cm2", "ao_mean_gradient_mmhg",
-                                       "ao_peak_velocity_m_s"])
-        if color_by is not None and color_by not in frame.columns:
-            raise InputError("color-by", "a column of the results table", color_by)
-        figure = plots.gradient_vs_area(frame, color_by=color_by)
-    elif kind.value == "distributions":
-        frame = read_results(results, ["status", "grade", "ao_mean_gradient_mmhg",
-                                       "ao_peak_velocity_m_s", "stroke_volume_ml",
-                                       "cardiac_output_l_min"])
-        if by is not None and by not in frame.columns:
-            raise InputError("by", "a column of the results table", by)
-        figure = plots.distributions(frame, by=by)
-    elif kind.value == "sobol":
-        figure = plots.sobol_bars(read_results(results, ["output", "parameter", "S1", "ST"]))
+    if kind.value == "waveforms":
+        figure = _waveform_figure(valve, case, member)
     else:
-        if member is not None:
-            from popsim.virtual_cohort.member import simulate_member_row
-            result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
-        else:
-            from popsim.patient.simulate import simulate as run
-            result = run(valve=valve.value, case=case, waveform=True)
-            title = f"{valve.value}, case {case}"
-        figure = plots.waveforms(result.waveform, f"popsim {title}: last beat")
+        figure = _results_figure(kind.value, results, color_by, by)
     with _writing(out):
         plots.save(figure, out)
     print(f"wrote {out}")

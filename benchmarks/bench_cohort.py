@@ -79,6 +79,30 @@ def end_to_end(n: int, cache_dir: str | None) -> float:
         return time.perf_counter() - start
 
 
+def print_report(report: dict, pair: tuple[float, float]) -> None:
+    """The benchmark's figures, one line each."""
+    r, n = report, report["n"]
+    first = r["beats_mean_first_400"]
+    print(f"popsim cohort benchmark: M3, severe, n = {n}, this machine ({r['cpus']} cpus)")
+    print(f"command: python benchmarks/bench_cohort.py --n {n}")
+    print(f"kernel, 1 thread: {r['kernel_1_thread_s']:.1f} s; 2 threads: "
+          f"{r['kernel_2_threads_s']:.1f} s; parallel efficiency {r['parallel_efficiency']:.0%}; "
+          f"{r['members_per_s_2_threads']:.0f} members/s")
+    print(f"the machine's ceiling: two independent 1-thread processes on the two halves at once "
+          f"took {pair[0]:.1f} s and {pair[1]:.1f} s, efficiency t1 / (t_a + t_b) "
+          f"{r['independent_pair_efficiency']:.0%}")
+    print(f"popsim cohort end to end (cached kernels): {r['end_to_end_s']:.1f} s, "
+          f"projected {r['projected_10000_s']:.0f} s for 10,000 members (the pilots once)")
+    print(f"beats to steady state (0.1%): {r['beats_mean_fitted_start']:.2f} from the fitted "
+          f"start (the default); over the first 400 members {first['fitted']:.2f} fitted, "
+          f"{first['limit-cycle']:.2f} limit-cycle, {first['paper']:.2f} paper; "
+          f"{r['not_converged']} of {n} not converged in 30 beats")
+    print(f"sampling, nominal cycle and pilots (build_members): {r['build_members_s']:.1f} s")
+    print(f"compile apart: a fresh process with an empty cache takes "
+          f"{r['compile_and_20_members_fresh_cache_s']:.0f} s for 20 members (almost all of it "
+          "compiling)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=2000)
@@ -120,23 +144,7 @@ def main() -> None:
         "not_converged": int((out["status"] != 0).sum()),
         "compile_and_20_members_fresh_cache_s": whole_cold,
     }
-    print(f"popsim cohort benchmark: M3, severe, n = {args.n}, this machine "
-          f"({os.cpu_count()} cpus)")
-    print(f"command: python benchmarks/bench_cohort.py --n {args.n}")
-    print(f"kernel, 1 thread: {t1:.1f} s; 2 threads: {t2:.1f} s; parallel efficiency "
-          f"{report['parallel_efficiency']:.0%}; {report['members_per_s_2_threads']:.0f} members/s")
-    print(f"the machine's ceiling: two independent 1-thread processes on the two halves at once "
-          f"took {pair[0]:.1f} s and {pair[1]:.1f} s, efficiency t1 / (t_a + t_b) "
-          f"{report['independent_pair_efficiency']:.0%}")
-    print(f"popsim cohort end to end (cached kernels): {whole:.1f} s, "
-          f"projected {report['projected_10000_s']:.0f} s for 10,000 members (the pilots once)")
-    print(f"beats to steady state (0.1%): {report['beats_mean_fitted_start']:.2f} from the fitted "
-          f"start (the default); over the first 400 members {fitted_same:.2f} fitted, "
-          f"{other_beats['limit-cycle']:.2f} limit-cycle, {other_beats['paper']:.2f} paper; "
-          f"{report['not_converged']} of {args.n} not converged in 30 beats")
-    print(f"sampling, nominal cycle and pilots (build_members): {build_s:.1f} s")
-    print(f"compile apart: a fresh process with an empty cache takes {whole_cold:.0f} s for 20 "
-          "members (almost all of it compiling)")
+    print_report(report, pair)
     if args.json_path:
         with open(args.json_path, "w") as fh:
             json.dump(report, fh, indent=1)

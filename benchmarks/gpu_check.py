@@ -95,6 +95,102 @@ def differences(cpu_file: Path, gpu_file: Path) -> dict:
     }
 
 
+class GpuCheck:
+    """One run of the check: its steps, each recorded (or its error) and saved at once."""
+
+    def __init__(self, args: argparse.Namespace):
+        self.args = args
+        self.began = time.perf_counter()
+        args.out.mkdir(parents=True, exist_ok=True)
+        self.report_file = args.out / "gpu_check.json"
+        self.scratch = Path(tempfile.mkdtemp(prefix="popsim-gpu-check-"))
+        self.result = {"command": "bash benchmarks/gpu_check.sh",
+                       "python": platform.python_version(), "request": REQUEST, "steps": {}}
+        self.cpu_rows, self.cpu_report = self.scratch / "cpu.parquet", self.scratch / "cpu.json"
+        self.cpu_process = subprocess.Popen(
+            [sys.executable, __file__, "--cpu-reference", str(self.cpu_rows),
+             str(self.cpu_report), "--compare", str(args.compare), "--valve", args.valve],
+            env=dict(os.environ))
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.began
+
+    def save(self) -> None:
+        self.result["wall_s"] = self.elapsed()
+        self.report_file.write_text(json.dumps(self.result, indent=2, default=str))
+
+    def step(self, name: str, action) -> None:
+        try:
+            self.result["steps"][name] = action()
+        except Exception as error:  # recorded; the check goes on
+            self.result["steps"][name] = {"error": f"{type(error).__name__}: {error}",
+                                          "traceback": traceback.format_exc(limit=6)}
+        self.save()
+        print(f"[{self.elapsed():6.1f} s] {name}: {self.result['steps'][name]}", flush=True)
+
+    def versions(self) -> dict:
+        import numba
+        import numba_cuda
+        from numba import cuda
+        device = cuda.get_current_device()
+        return {"numba": numba.__version__, "numba_cuda": numba_cuda.__version__,
+                "device": str(getattr(device, "name", "the CUDA simulator")),
+                "compute_capability": getattr(device, "compute_capability", None)}
+
+    def compile_kernel(self) -> dict:
+        from popsim.kernels.gpu import cohort_kernel_for, occupancy
+        from popsim.kernels.tableaus import TSIT5
+        t = time.perf_counter()
+        cohort_kernel_for(TSIT5.c.shape[0])
+        return {"compile_s": time.perf_counter() - t, **occupancy(TSIT5.c.shape[0])}
+
+    def warm_up(self) -> dict:
+        n = min(4, self.args.members)
+        return {"seconds": run_cohort(n, "cuda", self.scratch / "warm.parquet"),
+                "what": f"{n} members: the CPU kernels of the starts compile here"}
+
+    def members_run(self, n: int) -> dict:
+        seconds = run_cohort(n, "cuda", self.scratch / f"gpu-{n}.parquet")
+        (self.scratch / f"gpu-{n}.parquet").unlink()
+        return {"members": n, "seconds": seconds, "members_per_s": n / seconds}
+
+    def large_run(self) -> dict:
+        """The large run, shrunk to what the time left allows at the measured rate."""
+        rate = self.result["steps"][f"gpu_{self.args.members}"].get("members_per_s")
+        left = self.args.budget_s - self.elapsed() - 60.0  # the comparison's time
+        n = self.args.large
+        if rate and n / rate > 0.8 * left:
+            n = max(self.args.members, int(0.8 * left * rate) // 1000 * 1000)
+        return {"asked": self.args.large, **self.members_run(n)}
+
+    def compare(self) -> dict:
+        gpu_rows = self.scratch / "gpu-compare.parquet"
+        seconds = run_cohort(self.args.compare, "cuda", gpu_rows)
+        self.cpu_process.wait(timeout=max(10.0, self.args.budget_s - self.elapsed()))
+        cpu = json.loads(self.cpu_report.read_text())
+        return {"gpu_seconds": seconds, "gpu_members_per_s": self.args.compare / seconds,
+                "cpu": cpu, "gpu_over_two_cpu_cores": cpu["seconds"] / seconds,
+                "differences": differences(self.cpu_rows, gpu_rows)}
+
+    def run(self) -> dict:
+        members, compared = f"gpu_{self.args.members}", f"compare_{self.args.compare}"
+        self.step("versions", self.versions)
+        self.step("compile", self.compile_kernel)
+        self.step("warm_up", self.warm_up)
+        self.step(members, lambda: self.members_run(self.args.members))
+        self.step("gpu_large", self.large_run)
+        self.step(compared, self.compare)
+        ten = self.result["steps"].get(members, {})
+        cpu = self.result["steps"].get(compared, {}).get("cpu", {})
+        if "members_per_s" in ten and "members_per_s" in cpu:
+            self.result["gpu_rate_over_two_cpu_cores_rate"] = \
+                ten["members_per_s"] / cpu["members_per_s"]
+        if self.cpu_process.poll() is None:
+            self.cpu_process.kill()
+        self.save()
+        return self.result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("gpu-check"))
@@ -112,92 +208,7 @@ def main() -> None:
     if args.cpu_reference:
         cpu_reference(args.compare, *args.cpu_reference)
         return
-
-    began = time.perf_counter()
-    args.out.mkdir(parents=True, exist_ok=True)
-    report_file = args.out / "gpu_check.json"
-    scratch = Path(tempfile.mkdtemp(prefix="popsim-gpu-check-"))
-    result = {"command": "bash benchmarks/gpu_check.sh", "python": platform.python_version(),
-              "request": REQUEST, "steps": {}}
-
-    def save():
-        result["wall_s"] = time.perf_counter() - began
-        report_file.write_text(json.dumps(result, indent=2, default=str))
-
-    def step(name, action):
-        try:
-            result["steps"][name] = action()
-        except Exception as error:  # recorded; the check goes on
-            result["steps"][name] = {"error": f"{type(error).__name__}: {error}",
-                                     "traceback": traceback.format_exc(limit=6)}
-        save()
-        print(f"[{time.perf_counter() - began:6.1f} s] {name}: {result['steps'][name]}",
-              flush=True)
-
-    cpu_rows, cpu_report = scratch / "cpu.parquet", scratch / "cpu.json"
-    cpu_process = subprocess.Popen(
-        [sys.executable, __file__, "--cpu-reference", str(cpu_rows), str(cpu_report),
-         "--compare", str(args.compare), "--valve", args.valve], env=dict(os.environ))
-
-    def versions():
-        import numba
-        import numba_cuda
-        from numba import cuda
-        device = cuda.get_current_device()
-        return {"numba": numba.__version__, "numba_cuda": numba_cuda.__version__,
-                "device": str(getattr(device, "name", "the CUDA simulator")),
-                "compute_capability": getattr(device, "compute_capability", None)}
-
-    def compile_kernel():
-        from popsim.kernels.gpu import cohort_kernel_for, occupancy
-        from popsim.kernels.tableaus import TSIT5
-        t = time.perf_counter()
-        cohort_kernel_for(TSIT5.c.shape[0])
-        return {"compile_s": time.perf_counter() - t, **occupancy(TSIT5.c.shape[0])}
-
-    def warm_up():
-        n = min(4, args.members)
-        return {"seconds": run_cohort(n, "cuda", scratch / "warm.parquet"),
-                "what": f"{n} members: the CPU kernels of the starts compile here"}
-
-    def members_run(n):
-        seconds = run_cohort(n, "cuda", scratch / f"gpu-{n}.parquet")
-        (scratch / f"gpu-{n}.parquet").unlink()
-        return {"members": n, "seconds": seconds, "members_per_s": n / seconds}
-
-    step("versions", versions)
-    step("compile", compile_kernel)
-    step("warm_up", warm_up)
-    step(f"gpu_{args.members}", lambda: members_run(args.members))
-
-    def large_run():
-        rate = result["steps"][f"gpu_{args.members}"].get("members_per_s")
-        left = args.budget_s - (time.perf_counter() - began) - 60.0  # the comparison's time
-        n = args.large
-        if rate and n / rate > 0.8 * left:
-            n = max(args.members, int(0.8 * left * rate) // 1000 * 1000)
-        return {"asked": args.large, **members_run(n)}
-
-    step("gpu_large", large_run)
-
-    def compare():
-        gpu_rows = scratch / "gpu-compare.parquet"
-        seconds = run_cohort(args.compare, "cuda", gpu_rows)
-        cpu_process.wait(timeout=max(10.0, args.budget_s - (time.perf_counter() - began)))
-        cpu = json.loads(cpu_report.read_text())
-        return {"gpu_seconds": seconds, "gpu_members_per_s": args.compare / seconds,
-                "cpu": cpu, "gpu_over_two_cpu_cores": cpu["seconds"] / seconds,
-                "differences": differences(cpu_rows, gpu_rows)}
-
-    step(f"compare_{args.compare}", compare)
-    ten = result["steps"].get(f"gpu_{args.members}", {})
-    cpu = result["steps"].get(f"compare_{args.compare}", {}).get("cpu", {})
-    if "members_per_s" in ten and "members_per_s" in cpu:
-        result["gpu_rate_over_two_cpu_cores_rate"] = ten["members_per_s"] / cpu["members_per_s"]
-    if cpu_process.poll() is None:
-        cpu_process.kill()
-    save()
-    print(json.dumps(result, indent=2, default=str))
+    print(json.dumps(GpuCheck(args).run(), indent=2, default=str))
 
 
 if __name__ == "__main__":

@@ -197,7 +197,8 @@ class PatientModel:
 
     def parameters(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The kernel's parameter vectors [parameter, member] of the rows of theta, and which
-        rows give a valid member (every parameter in range, the area within A_base)."""
+        rows give a valid member (the timing law inside the beat, the area within A_base,
+        every parameter in range and every relation between parameters true)."""
         n = theta.shape[0]
         coordinate = {d.name: theta[:, j] for j, d in enumerate(self.free)}
         draws = {d.name: coordinate.get(d.name, np.full(n, d.low[self.sex]))

@@ -16,13 +16,15 @@ from popsim.calibration.targets import TargetSet
 from popsim.calibration.weights import Weights, maximum_entropy_weights
 from popsim.io.columns import WEIGHT
 from popsim.errors import InputError
-from popsim.io.files import METADATA_PREFIX, with_metadata
+from popsim.io.files import with_metadata
 from popsim.analysis.statistics import weighted_mean_sd
 
 # A target is matched where the weighted mean is within this share of the target's SD of the
 # target's mean, and the weighted SD within this share of the target's SD.
 MATCH_SHARE = 0.1
 WEIGHT_COLUMN = WEIGHT.name
+# The fit in a weighted table's metadata (JSON; the name is older than the popsim. entries)
+CALIBRATION_KEY = "popsim_calibration"
 
 
 @dataclass(frozen=True)
@@ -189,7 +191,7 @@ def describe_fit(fit: PopulationFit) -> str:
 
 def weighted_table(source: pa.Table, fit: PopulationFit, targets) -> pa.Table:
     """The cohort table with the ``weight`` column appended and the fit in its metadata
-    (popsim.calibration: the targets files, the report, the effective sample size). A table
+    (popsim_calibration: the targets files, the report, the effective sample size). A table
     calibrated before has its weights replaced: the fit never reads them."""
     target_sets = (targets,) if isinstance(targets, TargetSet) else tuple(targets)
     field = pa.field(WEIGHT.name, pa.float64(), metadata={
@@ -203,4 +205,4 @@ def weighted_table(source: pa.Table, fit: PopulationFit, targets) -> pa.Table:
              "effective_size": fit.solution.effective_size,
              "converged": fit.solution.converged,
              "report": json.loads(fit.report.to_json(orient="records"))}
-    return with_metadata(table, {METADATA_PREFIX + "calibration": json.dumps(about)})
+    return with_metadata(table, {CALIBRATION_KEY: json.dumps(about)})

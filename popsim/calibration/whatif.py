@@ -14,7 +14,7 @@ from popsim.solver import run_cohort
 from popsim.errors import InputError
 from popsim.kernels import layout
 from popsim.model.cases import check_opening_area, open_to_area
-from popsim.model.matrix import apply_timing_law
+from popsim.model.matrix import INSIDE_THE_BEAT, apply_timing_law
 from popsim.model.parameters import PARAMETER_INDEX, PARAMETER_NAMES, check_vector
 from popsim.virtual_cohort.rows import default_timing
 from popsim.analysis.statistics import member_weights, weighted_quantiles
@@ -116,7 +116,7 @@ def predict(table: pd.DataFrame, scenarios: list[Scenario]) -> pd.DataFrame:
             law = apply_timing_law(changed, default_timing(), male)
             if law.outside.any():
                 raise InputError("heart-rate", "a rate at which the timing law puts the "
-                                 "contraction inside the beat (0 < T1 < T2 < T); "
+                                 f"contraction inside the beat {INSIDE_THE_BEAT}; "
                                  f"{law.failure(changed[PARAMETER_INDEX['heart_period']])[1]}",
                                  scenario.heart_rate_bpm)
         begin = conform_starts(starts, changed) if np.isfinite(starts).all() else None

@@ -19,7 +19,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.errors import InputError
-from popsim.io.files import PARTS_PATTERN, REQUEST_KEY, atomic_path, part_name
+from popsim.io.files import (
+    PARTS_STEM, REQUEST_KEY, atomic_path, encoded_metadata,
+)
 from popsim.io.chunks import MANIFEST, ChunkStore
 
 COMMON_METADATA = "_common_metadata"
@@ -43,10 +45,7 @@ class DatasetStore(ChunkStore):
     """``OUT.parts/`` of a Dask run: partitions arrive as Parquet bytes from the workers."""
 
     layout = "dataset"
-    pattern = PARTS_PATTERN
-
-    def path(self, index: int) -> Path:
-        return self.dir / part_name(index)
+    stem = PARTS_STEM  # part-000000.parquet, ...: the dataset's files as readers glob them
 
     def save_bytes(self, index: int, data: bytes, rows: int) -> None:
         """One partition's Parquet file, checked for its row count, renamed into place."""
@@ -59,8 +58,7 @@ class DatasetStore(ChunkStore):
     def finish(self, n_parts: int, metadata: dict[str, str]) -> None:
         """The dataset's metadata files, then the directory renamed to OUT."""
         parts = [self.path(i) for i in range(n_parts)]
-        schema = pq.read_schema(parts[0]).with_metadata(
-            {k.encode(): v.encode() for k, v in metadata.items()})
+        schema = pq.read_schema(parts[0]).with_metadata(encoded_metadata(metadata))
         footers = []
         for part in parts:
             footer = pq.read_metadata(part)

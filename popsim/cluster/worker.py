@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 from distributed import WorkerPlugin, get_worker
 
 from popsim._version import __version__
+from popsim.io.files import encoded_metadata
 from popsim.virtual_cohort.members import CohortRequest, Members, run_chunk
 from popsim.virtual_cohort.rows import chunk_table
 
@@ -101,8 +102,7 @@ def run_partition(part: Partition) -> tuple[int, bytes]:
         result = run_chunk(part.request, part.members, 0, part.rows)
         _PARTITIONS_RUN += 1
     table = chunk_table(part.request, part.members, 0, part.rows, result)
-    table = table.replace_schema_metadata({k.encode(): v.encode()
-                                           for k, v in part.metadata.items()})
+    table = table.replace_schema_metadata(encoded_metadata(part.metadata))
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     return part.index, sink.getvalue().to_pybytes()

@@ -20,7 +20,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.errors import InputError, PopsimWarning
-from popsim.io.files import atomic_path, write_table_atomically
+from popsim.io.files import (
+    atomic_path, encoded_metadata, numbered_name, numbered_pattern, write_table_atomically,
+)
 from popsim.io.guard import PARTS_SUFFIX
 
 MANIFEST = "manifest.json"
@@ -37,7 +39,7 @@ class ChunkStore:
     # directory, popsim.cluster.dataset). Recorded in the manifest only when not "file", so a local
     # manifest reads as before; a resume by the other kind of run is refused by name.
     layout = "file"
-    pattern = "chunk-*.parquet"
+    stem = "chunk"  # the saved pieces are STEM-000000.parquet, ... (numbered_name)
 
     def __init__(self, out: Path, fingerprint: dict, resume: bool):
         """Take over ``OUT.parts/`` (the caller holds OUT's lock): keep it for a resume of
@@ -63,7 +65,7 @@ class ChunkStore:
     @classmethod
     def saved_parts(cls, out: Path) -> list[Path]:
         folder = parts_directory(out)
-        return sorted(folder.glob(cls.pattern)) if folder.is_dir() else []
+        return sorted(folder.glob(numbered_pattern(cls.stem))) if folder.is_dir() else []
 
     @classmethod
     def check_parts(cls, out: Path, resume: bool) -> None:
@@ -117,7 +119,7 @@ class ChunkStore:
         return True
 
     def path(self, index: int) -> Path:
-        return self.dir / f"chunk-{index:06d}.parquet"
+        return self.dir / numbered_name(self.stem, index)
 
     def done(self, bounds: list[tuple[int, int]]) -> set[int]:
         """The chunks already saved whole; a damaged one (unreadable, or with the wrong row
@@ -148,8 +150,7 @@ class ChunkStore:
     def finish(self, n_chunks: int, metadata: dict[str, str]) -> None:
         """All chunks as the row groups of the final file, renamed into place."""
         first = pq.read_table(self.path(0))
-        schema = first.schema.with_metadata({k.encode(): v.encode()
-                                             for k, v in metadata.items()})
+        schema = first.schema.with_metadata(encoded_metadata(metadata))
         with atomic_path(self.out) as tmp, pq.ParquetWriter(tmp, schema) as writer:
             for i in range(n_chunks):
                 table = first if i == 0 else pq.read_table(self.path(i))

@@ -23,12 +23,22 @@ from popsim.io.guard import name_max
 # A popsim file's schema metadata: every key under this prefix, JSON where not text.
 METADATA_PREFIX = "popsim."
 REQUEST_KEY = METADATA_PREFIX + "request"   # what made the rows (a cohort's request)
-PARTS_PATTERN = "part-*.parquet"            # the parts of a dataset directory, in name order
+PARTS_STEM = "part"                         # the parts of a dataset directory
+PIECES_LIMIT = 10**6   # pieces of one run: six digits, so that their names sort in order
 
 
-def part_name(index: int) -> str:
-    """The file name of part ``index`` of a dataset directory (PARTS_PATTERN)."""
-    return f"part-{index:06d}.parquet"
+def numbered_name(stem: str, index: int) -> str:
+    """The file name of piece ``index`` (below PIECES_LIMIT) of a run saved in pieces:
+    STEM-000042.parquet."""
+    return f"{stem}-{index:06d}.parquet"
+
+
+def numbered_pattern(stem: str) -> str:
+    """The glob of every piece named by numbered_name; the pieces sort by name in order."""
+    return f"{stem}-*.parquet"
+
+
+PARTS_PATTERN = numbered_pattern(PARTS_STEM)
 
 
 def popsim_metadata(entries: dict[str, object], command: str | None = None) -> dict[str, str]:
@@ -151,7 +161,12 @@ def write_csv_atomically(table: pa.Table, path: Path) -> None:
         pa_csv.write_csv(plain, tmp)
 
 
+def encoded_metadata(meta: dict[str, str]) -> dict[bytes, bytes]:
+    """Text metadata as Arrow's schema holds it: UTF-8 keys and values."""
+    return {key.encode(): value.encode() for key, value in meta.items()}
+
+
 def with_metadata(table: pa.Table, meta: dict[str, str]) -> pa.Table:
     """The table with ``meta`` added to its schema's metadata (text keys and values)."""
     return table.replace_schema_metadata({**(table.schema.metadata or {}),
-                                          **{k.encode(): v.encode() for k, v in meta.items()}})
+                                          **encoded_metadata(meta)})

@@ -17,8 +17,7 @@ from popsim.errors import InputError, PopsimWarning
 from popsim.io.files import METADATA_PREFIX, PARTS_PATTERN
 from popsim.io.guard import check_arrow_name
 
-# metadata entries that hold JSON
-JSON_METADATA = ("units", "request", "summary", "posterior", "calibration")
+JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
 
 
 def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:

@@ -34,14 +34,15 @@ def check_case(case: int) -> int:
     return case
 
 
-# Opening areas a grade band, sweep or scenario may ask for [cm^2]: (0, 5].
+# Opening areas a sweep, a sensitivity analysis or a what-if scenario may ask for [cm^2]: (0, 5].
 AREA_LIMIT_CM2 = 5.0
 
 
-def check_opening_area(area: float, field: str) -> float:
-    """An aortic opening area in (0, AREA_LIMIT_CM2] cm^2, else InputError naming ``field``."""
+def check_opening_area(area: float, field: str, what: str = "opening areas") -> float:
+    """An aortic opening area in (0, AREA_LIMIT_CM2] cm^2, else InputError naming ``field``
+    (the allowed range said as ``what`` in ...)."""
     if not 0 < area <= AREA_LIMIT_CM2:
-        raise InputError(field, f"opening areas in (0, {AREA_LIMIT_CM2:g}] cm2", area)
+        raise InputError(field, f"{what} in (0, {AREA_LIMIT_CM2:g}] cm2".strip(), area)
     return area
 
 
@@ -59,8 +60,14 @@ def angle_of_area_ratio(area_ratio, theta_reference_deg=75.0):
 
 
 def base_area_cm2(d_base_mm):
-    """A_base = pi d_base^2 / 4 [cm^2] of a base diameter d_base [mm]."""
+    """A_base = pi d_base^2 / 4 [cm^2] of a base diameter d_base [mm] (or the area of any
+    circular section of that diameter)."""
     return math.pi * (0.1 * d_base_mm) ** 2 / 4
+
+
+def diameter_of_area_mm(area_cm2):
+    """The diameter [mm] of a circle of ``area_cm2`` (the inverse of base_area_cm2)."""
+    return 10 * np.sqrt(4 * area_cm2 / math.pi)
 
 
 def set_opening_ratio(params: np.ndarray, ratio) -> None:

@@ -19,6 +19,7 @@ from popsim.model.parameters import (
 )
 
 TIMING_NAMES = ("t1_fraction", "t2_fraction")
+INSIDE_THE_BEAT = "(0 < T1 < T2 < T)"   # where a timing law must put the contraction
 
 
 def parameter_matrix(n: int, values: Mapping[str, np.ndarray | float] | None = None,
@@ -36,7 +37,8 @@ def parameter_matrix(n: int, values: Mapping[str, np.ndarray | float] | None = N
 @dataclass(frozen=True)
 class TimingLaw:
     """What a timing law gave the members: its fractions and where they put the contraction
-    outside the beat (T1 <= 0 or T2 >= T) for a fraction that --set leaves to it."""
+    outside the beat (T1 <= 0 or T2 >= T) for a fraction that --set leaves to it. The
+    fractions are in the matrix already: a caller that refuses the members drops it."""
     t1: np.ndarray
     t2: np.ndarray
     outside: np.ndarray
@@ -52,8 +54,9 @@ class TimingLaw:
 def apply_timing_law(params: np.ndarray, timing, male, spread=0.0,
                      sets: Mapping[str, float] | None = None) -> TimingLaw:
     """t1_fraction and t2_fraction of every member from its heart period and sex by a cohort
-    definition's timing law (cohorts/timing.py), unless ``sets`` fixes them; ``male`` may be
-    a share in [0, 1], which weighs the sexes' relations."""
+    definition's timing law (cohorts/timing.py), unless ``sets`` fixes them, in place;
+    ``male`` may be a share in [0, 1], which weighs the sexes' relations. Where the law fails
+    is in the returned TimingLaw: to refuse or to leave out is the caller's."""
     sets = sets or {}
     t1, t2 = timing.fractions(params[PARAMETER_INDEX["heart_period"]], male, spread)
     outside = ((t1 <= 0.0) & ("t1_fraction" not in sets)) | ((t2 >= 1.0)

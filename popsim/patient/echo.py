@@ -9,13 +9,12 @@ model and in the clinic: docs/clinical_measures.md.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pandas as pd
 
 from popsim.kernels.summary import BERNOULLI_FACTOR
 from popsim.model.body import body_surface_area
+from popsim.model.cases import base_area_cm2
 from popsim.model.clinical import ECHO_COLUMNS
 
 GORLIN_CONSTANT = 44.3           # Gorlin: area = Q / (44.3 sqrt(MG)), Q mL/s, MG mmHg, cm^2
@@ -103,7 +102,7 @@ def echo_measures(frame: pd.DataFrame) -> pd.DataFrame:
         mean_systolic = frame["stroke_volume_ml"].to_numpy(float) / et
         mean_forward = frame["ao_forward_volume_ml"].to_numpy(float) / et
         gorlin = gorlin_area(mean_systolic, frame["ao_mean_gradient_mmhg"].to_numpy(float))
-        sinus_area = math.pi * (0.1 * frame["d_sinus_ao"].to_numpy(float)) ** 2 / 4
+        sinus_area = base_area_cm2(frame["d_sinus_ao"].to_numpy(float))
         elco = energy_loss_coefficient(area, sinus_area)
         svi = frame["ao_forward_volume_ml"].to_numpy(float) / bsa
         ejection_fraction = (edv - esv) / edv

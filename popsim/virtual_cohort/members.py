@@ -7,7 +7,6 @@ finished chunks and popsim.virtual_cohort.run writes the file."""
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -23,16 +22,20 @@ from popsim.cohorts.timing import ActivationTiming, draw_spread
 from popsim.kernels import layout
 from popsim._version import __version__
 from popsim.model.body import BODY_SIZE_NAMES
+from popsim.io.files import PIECES_LIMIT
 from popsim.solver import (
     BEATS_LIMIT, SolverSettings, compile_kernels, launch_cohort, run_cohort,
     run_member_with_waveform,
 )
 from popsim.errors import InputError, PopsimWarning
 from popsim.model.cases import (
-    OPENING_PARAMETERS, base_area_cm2, check_case, check_opening_area, open_to_area,
+    OPENING_PARAMETERS, base_area_cm2, check_case, check_opening_area, diameter_of_area_mm,
+    open_to_area,
     set_case_opening, set_opening_ratio,
 )
-from popsim.model.matrix import apply_timing_law, check_members, parameter_matrix
+from popsim.model.matrix import (
+    INSIDE_THE_BEAT, apply_timing_law, check_members, parameter_matrix,
+)
 from popsim.model.valve_models import valve_model_code
 from popsim.model.parameters import (
     PARAMETER_INDEX, PARAMETERS, default_vector,
@@ -128,6 +131,10 @@ class CohortRequest:
         if not _is_integer(self.chunk_size) or self.chunk_size < 1:
             raise InputError("chunk-size", "an integer >= 1", self.chunk_size)
         check_memory(self.size, "n" if self.areas is None else "areas")
+        if -(-self.size // self.chunk_size) >= PIECES_LIMIT:
+            raise InputError("chunk-size", f"at least {-(-self.size // (PIECES_LIMIT - 1))} "
+                             f"for {self.size} members (fewer than {PIECES_LIMIT:,} chunks)",
+                             self.chunk_size)
 
     @property
     def valve_code(self) -> int:
@@ -221,7 +228,7 @@ def set_opening(params: np.ndarray, group: str, rng: np.random.Generator | None,
     a_base = base_area_cm2(params[PARAMETER_INDEX["d_base_ao"]])
     if np.any(area > a_base):
         raise InputError("d_base_ao", f"large enough for the {group} band (an annulus "
-                         f"below {math.sqrt(4 * band[1] / math.pi) * 10:.1f} mm cannot open "
+                         f"below {diameter_of_area_mm(band[1]):.1f} mm cannot open "
                          f"to {band[1]} cm2)")
     set_opening_ratio(params, area / a_base)
 
@@ -238,11 +245,11 @@ def set_activation_timing(params: np.ndarray, timing: ActivationTiming, male,
     worst, at = law.failure(period)
     if "heart_period" in sets:
         raise InputError("heart_period", "a period at which the cohort definition's timing "
-                         "law puts the contraction inside the beat (0 < T1 < T2 < T); "
+                         f"law puts the contraction inside the beat {INSIDE_THE_BEAT}; "
                          f"{at}; --set t1_fraction and t2_fraction as well to fix the "
                          "timing by hand", float(period[worst]))
     raise InputError("timing", "a law that puts the contraction inside the beat "
-                     f"(0 < T1 < T2 < T) for every member; {at}")
+                     f"{INSIDE_THE_BEAT} for every member; {at}")
 
 
 def circulating_volume(states: np.ndarray, params: np.ndarray) -> np.ndarray:

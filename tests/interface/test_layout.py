@@ -1,5 +1,6 @@
 """The library's shape: popsim/ in stage folders with few modules at its top, and functions
-that read in one screen (the kernels aside, whose loops stay whole for Numba)."""
+that read in one screen (the kernels aside, whose loops stay whole for Numba; research/ holds
+experiments, its steppers kernels of their own)."""
 
 import ast
 
@@ -11,8 +12,10 @@ SUBPACKAGES = 5       # at least this many stage folders
 
 
 def python_sources():
-    """popsim's own Python files outside kernels/: the package, cohorts/ and cli.py."""
-    files = [ROOT / "cli.py", *(ROOT / "cohorts").rglob("*.py")]
+    """popsim's own Python files outside kernels/: the package, cohorts/, cli.py and the
+    benchmarks users run."""
+    files = [ROOT / "cli.py", *(ROOT / "cohorts").rglob("*.py"),
+             *(ROOT / "benchmarks").rglob("*.py")]
     files += [path for path in (ROOT / "popsim").rglob("*.py")
               if not path.is_symlink() and "kernels" not in path.relative_to(ROOT).parts]
     return sorted(set(files))
@@ -20,12 +23,13 @@ def python_sources():
 
 def long_functions(files, limit: int = FUNCTION_LINES):
     """(lines, file name, function) of every function in ``files`` longer than ``limit`` lines,
-    signature and docstring included."""
+    decorators, signature and docstring included."""
     found = []
     for path in files:
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                lines = node.end_lineno - node.lineno + 1
+                first = min([node.lineno, *(d.lineno for d in node.decorator_list)])
+                lines = node.end_lineno - first + 1
                 if lines > limit:
                     found.append((lines, path.name, node.name))
     return sorted(found, reverse=True)
@@ -37,9 +41,13 @@ def test_no_function_outside_the_kernels_is_longer_than_one_screen():
 
 def test_the_length_check_finds_a_function_one_line_too_long(tmp_path):
     source = tmp_path / "long.py"
-    source.write_text("def long():\n" + "    x = 1\n" * FUNCTION_LINES
+    body = "    x = 1\n"
+    source.write_text("def long():\n" + body * FUNCTION_LINES
+                      + "\n\n@staticmethod\ndef decorated():\n" + body * (FUNCTION_LINES - 2)
                       + "\n\ndef short():\n    pass\n")
     assert long_functions([source]) == [(FUNCTION_LINES + 1, "long.py", "long")]
+    assert long_functions([source], FUNCTION_LINES - 1) == [
+        (FUNCTION_LINES + 1, "long.py", "long"), (FUNCTION_LINES, "long.py", "decorated")]
 
 
 def test_popsim_is_in_stage_folders():

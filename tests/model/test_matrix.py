@@ -9,7 +9,7 @@ import pytest
 from popsim.cohorts.spec import load_spec
 from popsim.errors import InputError
 from popsim.model.cases import (
-    CASES, base_area_cm2, check_opening_area, open_to_area, set_aortic_opening,
+    CASES, area_ratio_of_angle, base_area_cm2, check_opening_area, open_to_area, set_aortic_opening,
     set_case_opening, set_opening_ratio,
 )
 from popsim.model.matrix import (
@@ -94,6 +94,10 @@ def test_one_area_to_angle_law_for_one_member_and_for_many():
         assert vector[INDEX["theta_max_ao"]] == column[INDEX["theta_max_ao"]]
         opened = base_area_cm2(column[INDEX["d_base_ao"]]) * column[INDEX["ar_max_ao"]]
         assert opened == pytest.approx(area, rel=1e-12)
+        # the stop angle opens the leaflets to the same ratio (eq. ar_theta, inverted)
+        assert area_ratio_of_angle(column[INDEX["theta_max_ao"]],
+                                   column[INDEX["theta_reference"]]) == pytest.approx(
+            column[INDEX["ar_max_ao"]], rel=1e-12)
 
 
 def test_a_case_opens_every_member_as_the_paper_table():
@@ -112,9 +116,11 @@ def test_an_area_beyond_an_annulus_or_the_range_is_refused_by_name():
     with pytest.raises(InputError) as error:
         open_to_area(params, smallest * 1.01, "areas")
     assert error.value.field == "areas" and "18.0 mm" in str(error.value)
-    with pytest.raises(InputError, match=r"\(0, 5\] cm2"):
-        check_opening_area(5.5, "area")
-    assert check_opening_area(math.nextafter(5.0, 0.0), "area") < 5.0
+    for bad in (5.5, 0.0, -1.0, math.nan):
+        with pytest.raises(InputError, match=r"\(0, 5\] cm2"):
+            check_opening_area(bad, "area")
+    assert check_opening_area(5.0, "area") == 5.0
+    assert check_opening_area(1e-3, "area") == 1e-3
 
 
 def test_an_opening_ratio_sets_both_the_orifice_and_the_leaflet_stop():
