@@ -71,6 +71,28 @@ def summary(beats) -> dict:
             "distribution": {int(b): int(c) for b, c in zip(*np.unique(beats, return_counts=True))}}
 
 
+def print_results(results: dict) -> None:
+    """The table of start errors and beats, one row per start."""
+    n, n_learn = results["n"], results["learning_members"]
+    print(f"python research/bench_starts.py --n {n}: severe M3, learn on the "
+          f"{n_learn} pilots, test on the other {n - n_learn} members")
+    print("                               median distance to the cycle        mean beats")
+    print("                               volumes  pressures  flows")
+    for label, key, err_key in (("fitted start (popsim)", "fitted_start", "start_error"),
+                                ("fit on exact cycles", "fit_on_exact_cycles", "start_error"),
+                                ("learned jump after 2 beats", "learned_jump_after_two_beats",
+                                 "state_error")):
+        e = results[key][err_key]
+        print(f"  {label:<28} {e['volumes']:8.2e} {e['pressures']:9.2e} {e['flows']:8.2e}"
+              f"   {results[key]['mean_beats']:5.2f}  {results[key]['distribution']}")
+    for label, key in (("(fit in sample, every member)", "fit_on_every_exact_cycle_in_sample"),
+                       ("(after two beats, no jump)", "after_two_beats")):
+        e = next(iter(results[key].values()))
+        print(f"  {label:<28} {e['volumes']:8.2e} {e['pressures']:9.2e} {e['flows']:8.2e}")
+    print(f"  exact cycles: {results['exact_cycle_beats_mean']:.1f} beats on average to a "
+          f"change of {EXACT_TOL:g}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1024)
@@ -124,23 +146,7 @@ def main() -> None:
             "state_error": median_error(jumped[test], exact[test], scale), **summary(after_jump)},
         "seconds": time.perf_counter() - started,
     }
-    print(f"python research/bench_starts.py --n {args.n}: severe M3, learn on the "
-          f"{n_learn} pilots, test on the other {args.n - n_learn} members")
-    print("                               median distance to the cycle        mean beats")
-    print("                               volumes  pressures  flows")
-    for label, key, err_key in (("fitted start (popsim)", "fitted_start", "start_error"),
-                                ("fit on exact cycles", "fit_on_exact_cycles", "start_error"),
-                                ("learned jump after 2 beats", "learned_jump_after_two_beats",
-                                 "state_error")):
-        e = results[key][err_key]
-        print(f"  {label:<28} {e['volumes']:8.2e} {e['pressures']:9.2e} {e['flows']:8.2e}"
-              f"   {results[key]['mean_beats']:5.2f}  {results[key]['distribution']}")
-    for label, key in (("(fit in sample, every member)", "fit_on_every_exact_cycle_in_sample"),
-                       ("(after two beats, no jump)", "after_two_beats")):
-        e = next(iter(results[key].values()))
-        print(f"  {label:<28} {e['volumes']:8.2e} {e['pressures']:9.2e} {e['flows']:8.2e}")
-    print(f"  exact cycles: {results['exact_cycle_beats_mean']:.1f} beats on average to a "
-          f"change of {EXACT_TOL:g}")
+    print_results(results)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
 

@@ -137,11 +137,8 @@ def against_targets(path: str, names: list[str]) -> None:
           f"({size / members:.0%})")
 
 
-def figure(paths: list[str], labels: list[str], out: Path) -> None:
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
-    colours = ["tab:blue", "tab:grey"]
-    frames = [ok_members(p) for p in paths]
-    ax = axes[0, 0]
+def gradient_panel(ax, frames, labels, colours) -> None:
+    """Doppler mean gradient against area: the members, each cohort's median, the tables."""
     ax.scatter(frames[0].area_cm2, frames[0].doppler_mean_gradient_mmhg, s=3, alpha=0.25,
                color=colours[0], label=f"{labels[0]}: members")
     for frame, label, colour in zip(frames, labels, colours):
@@ -155,44 +152,47 @@ def figure(paths: list[str], labels: list[str], out: Path) -> None:
            xlim=(0.2, 2.2), ylim=(0, 120), title="Gradient against area")
     ax.legend(fontsize=7)
 
-    ax = axes[0, 1]
+
+def low_gradient_panel(ax, frames, labels, colours) -> None:
+    """The share of low gradients among severe areas with a normal LVEF: tables, cohorts."""
     names = list(LOW_GRADIENT_SHARES)
     values = list(LOW_GRADIENT_SHARES.values())
     for frame, label in zip(frames, labels):
-        s = severe_shares(frame)
         names.append(label)
-        values.append(s["mean gradient < 40 mmHg, LVEF >= 50 %"])
+        values.append(severe_shares(frame)["mean gradient < 40 mmHg, LVEF >= 50 %"])
     ax.barh(names, values, color=["tab:orange"] * len(LOW_GRADIENT_SHARES) + colours)
     ax.set(xlabel="share with mean gradient < 40 mmHg", xlim=(0, 1),
            title="Low gradient among areas < 1.0 cm², LVEF ≥ 50%")
     ax.tick_params(axis="y", labelsize=7)
 
-    ax = axes[1, 0]
-    data = [[f[f.grade.astype(str) == g].ao_peak_velocity_m_s for g in GRADES] for f in frames]
-    for i, (d, colour) in enumerate(zip(data, colours)):
-        box = ax.boxplot(d, positions=np.arange(len(GRADES)) + (i - 0.5) * 0.35, widths=0.3,
-                         patch_artist=True, showfliers=False)
+
+def grade_boxes(ax, frames, colours, values, references, ylabel: str, title: str) -> None:
+    """Boxes of ``values(members)`` per grade for each cohort, beside the tables' mean +- sd
+    (``references``: grade -> (mean, sd, label))."""
+    for i, (frame, colour) in enumerate(zip(frames, colours)):
+        data = [values(frame[frame.grade.astype(str) == g]) for g in GRADES]
+        box = ax.boxplot(data, positions=np.arange(len(GRADES)) + (i - 0.5) * 0.35,
+                         widths=0.3, patch_artist=True, showfliers=False)
         for patch in box["boxes"]:
             patch.set_facecolor(colour)
-    for grade, (mean, sd, text) in VELOCITY_BY_GRADE.items():
+    for grade, (mean, sd, text) in references.items():
         x = GRADES.index(grade) + 0.3
         ax.errorbar(x, mean, yerr=sd, fmt="D", color="tab:orange", capsize=3)
         ax.annotate(text, (x, mean), fontsize=7, xytext=(4, 0), textcoords="offset points")
     ax.set_xticks(range(len(GRADES)), GRADES)
-    ax.set(ylabel="peak jet velocity, m/s", title="Jet velocity by grade")
+    ax.set(ylabel=ylabel, title=title)
 
-    ax = axes[1, 1]
-    data = [[1000 * f[f.grade.astype(str) == g].ejection_time_s for g in GRADES] for f in frames]
-    for i, (d, colour) in enumerate(zip(data, colours)):
-        box = ax.boxplot(d, positions=np.arange(len(GRADES)) + (i - 0.5) * 0.35, widths=0.3,
-                         patch_artist=True, showfliers=False)
-        for patch in box["boxes"]:
-            patch.set_facecolor(colour)
-    mean, sd, text = EJECTION_TIME_NONE
-    ax.errorbar(0.3, mean, yerr=sd, fmt="D", color="tab:orange", capsize=3)
-    ax.annotate(text, (0.3, mean), fontsize=7, xytext=(4, 0), textcoords="offset points")
-    ax.set_xticks(range(len(GRADES)), GRADES)
-    ax.set(ylabel="ejection time, ms", title="Ejection time by grade")
+
+def figure(paths: list[str], labels: list[str], out: Path) -> None:
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
+    colours = ["tab:blue", "tab:grey"]
+    frames = [ok_members(p) for p in paths]
+    gradient_panel(axes[0, 0], frames, labels, colours)
+    low_gradient_panel(axes[0, 1], frames, labels, colours)
+    grade_boxes(axes[1, 0], frames, colours, lambda f: f.ao_peak_velocity_m_s,
+                VELOCITY_BY_GRADE, "peak jet velocity, m/s", "Jet velocity by grade")
+    grade_boxes(axes[1, 1], frames, colours, lambda f: 1000 * f.ejection_time_s,
+                {GRADES[0]: EJECTION_TIME_NONE}, "ejection time, ms", "Ejection time by grade")
     handles = [matplotlib.patches.Patch(color=c, label=lab) for c, lab in zip(colours, labels)]
     fig.legend(handles=handles, loc="lower center", ncol=2)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
