@@ -27,11 +27,9 @@ from numba import njit
 
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants_py
-from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
+from popsim.kernels.integrate import simulate_member
 from popsim.kernels.stepper import evaluate_rhs
-from popsim.kernels.summary import N_SUMMARIES
-from popsim.kernels.tableaus import TSIT5
-from popsim.solver import run_member_with_waveform, SolverSettings
+from popsim.solver import SolverSettings, member_arguments, run_member_with_waveform
 from popsim.model.cases import patient_vector
 from popsim.model.valve_models import VALVE_MODEL_TABLE
 
@@ -62,14 +60,9 @@ def _rhs_loop(wave, p, c, valve_model, repeats):
 
 def time_member(code: int, case: int, repeats: int) -> dict:
     p = patient_vector(case)
-    summary = np.zeros(N_SUMMARIES)
-    previous = np.zeros(N_SUMMARIES)
-    counters = np.zeros(L.N_COUNTERS, dtype=np.int64)
-    wave = np.empty((1, N_WAVE_COLUMNS))
-    count = np.zeros(1, dtype=np.int64)
-    args = (p, code, TSIT5.c, TSIT5.a, TSIT5.b, TSIT5.b_error, TSIT5.dense, TSIT5.error_order,
-            1e-4, 1e-6, 0.0, BEATS, BEATS, 0.0, 200_000, np.full(L.N_STATES, np.nan),
-            np.empty(L.N_STATES), summary, previous, counters, False, wave, count)
+    args = member_arguments(p, code, SolverSettings(rtol=1e-4, atol=1e-6), BEATS, BEATS, 0.0,
+                            None, 1, record=False)
+    counters = args[5].counters[0]
     simulate_member(*args)  # compiled or loaded from the cache: not timed
     times = []
     for _ in range(repeats):

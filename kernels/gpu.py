@@ -26,43 +26,40 @@ import functools
 import math
 import types as pytypes
 
+import numba
 import numpy as np
-from numba import config, cuda, types
+from numba import config, cuda
 
-from popsim.kernels.integrate import N_WAVE_COLUMNS
 from popsim.kernels import kernel_cache_key
+from popsim.kernels.bundles import (
+    Controls, Method, Waveform, members_last, method_of, typed_like,
+)
+from popsim.kernels.cohort import allocate_outputs
+from popsim.kernels.integrate import N_WAVE_COLUMNS
+from popsim.kernels.tableaus import TSIT5
 from popsim.kernels.targets import inline_twins, interpreted
-from popsim.kernels.workspace import allocate_member_workspace
+from popsim.kernels.workspace import cohort_workspace
 
 THREADS_PER_BLOCK = 64
 SIMULATED_SLOTS = 8  # the simulator runs one block, each thread a Python thread
 
 
-def cohort_kernel(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
-                  error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-                  max_steps_per_beat, starts, ends, summaries, previous, counters, status,
-                  beats, change, next_member, wave, wave_count, w0, w1, w2, w3, w4, w5, w6, w7,
-                  w8, w9, w10, w11, w12, w13, w14, w15, w16, w17, w18):
+def cohort_kernel(params, valve_model, method, controls, starts, outputs, next_member,
+                  waveform, workspace):
     """Slot s = the thread's index integrates members m = next_member[0]++ (column m of
-    params[parameter, member], from starts[:, m]) until none is left; every member array has
-    its members along the last axis, the workspace (w0..w18, WORKSPACE_NAMES order) and wave
-    its slots."""
+    params[parameter, member], from starts[:, m]) until none is left; every member array
+    (starts, outputs) has its members along the last axis, the workspace and the waveform
+    their slots (kernels/bundles.py: members_last)."""
     s = cuda.grid(1)
-    if s >= w0.shape[1]:
+    if s >= workspace.y.shape[1]:
         return
+    slot_waveform = members_last(waveform, s)
+    slot_workspace = members_last(workspace, s)
     m = cuda.atomic.add(next_member, 0, 1)
     while m < params.shape[1]:
-        st, nb, ch = integrate_member(  # noqa: F821 (the twin, kernel_function)
-            params[:, m], valve_model, (tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order),
-            (rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat),
-            starts[:, m], (ends[:, m], summaries[:, m], previous[:, m], counters[:, m]), False,
-            wave[:, :, s], wave_count[:, s],
-            (w0[:, s], w1[:, s], w2[:, s], w3[:, s], w4[:, s], w5[:, :, s], w6[:, :, s],
-             w7[:, :, s], w8[:, :, s], w9[:, s], w10[:, s], w11[:, s], w12[:, s], w13[:, s],
-             w14[:, :, s], w15[:, s], w16[:, :, s], w17[:, :, s], w18[:, s]))
-        status[m] = st
-        beats[m] = nb
-        change[m] = ch
+        integrate_member(  # noqa: F821 (the twin, kernel_function)
+            params[:, m], valve_model, method, controls, starts[:, m],
+            members_last(outputs, m), slot_waveform, slot_workspace)
         m = cuda.atomic.add(next_member, 0, 1)
 
 
@@ -110,20 +107,35 @@ def device_functions_for(cc: tuple[int, int]):
         cuda_dispatcher.get_current_device = current
 
 
+def kernel_arguments(n_members: int, n_slots: int, method: Method, controls: Controls,
+                     to_device=None) -> tuple:
+    """The kernel's arguments for n_members members in n_slots slots, less params, the valve
+    code and starts: (method, controls, outputs, next_member, waveform, workspace), each array
+    members (or slots) last, made by ``to_device`` (host arrays where None: what
+    kernel_signature types)."""
+    def place(a):
+        return a if to_device is None else to_device(a)
+
+    def members_last_copy(bundle):
+        return type(bundle)(*(place(np.ascontiguousarray(np.moveaxis(a, 0, -1)))
+                              if isinstance(a, np.ndarray) else a for a in bundle))
+
+    outputs = members_last_copy(allocate_outputs(n_members))
+    workspace = members_last_copy(cohort_workspace(n_slots, method.c.shape[0]))
+    waveform = Waveform(False, place(np.empty((1, N_WAVE_COLUMNS, n_slots))),
+                        place(np.zeros((1, n_slots), dtype=np.int64)))
+    device_method = Method(*(place(a) if isinstance(a, np.ndarray) else a for a in method))
+    return (device_method, controls, outputs, place(np.zeros(1, dtype=np.int64)), waveform,
+            workspace)
+
+
 def kernel_signature(n_stages: int) -> tuple:
-    """The kernel's argument types: C-contiguous device arrays, members (or slots) last."""
-    f64, i64 = types.float64, types.int64
-
-    def array(dtype, ndim):
-        return types.Array(dtype, ndim, "C")
-
-    workspace = [array(i64 if a.dtype == np.int64 else f64, a.ndim + 1)
-                 for a in allocate_member_workspace(n_stages)]
-    return (array(f64, 2), i64, array(f64, 1), array(f64, 2), array(f64, 1), array(f64, 1),
-            array(f64, 2), i64, f64, f64, f64, i64, i64, f64, i64, array(f64, 2),
-            array(f64, 2), array(f64, 2), array(f64, 2), array(i64, 2), array(i64, 1),
-            array(i64, 1), array(f64, 1), array(i64, 1), array(f64, 3), array(i64, 2),
-            *workspace)
+    """The kernel's argument types: C-contiguous arrays, members (or slots) last; typed from
+    the arguments themselves (kernel_arguments), so that the two cannot differ. The types
+    are a method's whatever its n_stages (an array's length is not part of its type)."""
+    rest = kernel_arguments(1, 1, method_of(TSIT5), typed_like(Controls))
+    return tuple(numba.typeof(a) for a in (np.empty((1, 1)), 0, *rest[:2],
+                                           np.empty((1, 1)), *rest[2:]))
 
 
 def compile_cohort_ptx(cc: tuple[int, int] = (9, 0), n_stages: int = 7) -> str:
@@ -189,10 +201,7 @@ def occupancy(n_stages: int) -> dict:
             "multiprocessors": device.MULTIPROCESSOR_COUNT}
 
 
-def launch_cohort_cuda(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense,
-                       error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max,
-                       steady_tol, max_steps_per_beat, starts, ends, summaries, previous,
-                       counters, status, beats, change):
+def launch_cohort_cuda(params, valve_model, method, controls, starts, outputs):
     """kernels/cohort.py's simulate_cohort on the GPU, with the same arguments and host
     outputs (rows members first), less the workspace: the device allocates its own, one
     column per slot. The kernel is launched on a stream of its own and runs while the caller
@@ -200,35 +209,23 @@ def launch_cohort_cuda(params, valve_model, tab_c, tab_a, tab_b, tab_b_error, ta
     blocks leave it, so a chunk's slowest members do not hold the device idle. Returns the
     function that waits for the kernel and copies the rows into the host outputs."""
     n_members = params.shape[1]
-    n_stages = tab_c.shape[0]
-    kernel, signature = cohort_kernel_for(n_stages)
+    kernel, signature = cohort_kernel_for(method.c.shape[0])
     slots, per_block = resident_slots(kernel, signature, n_members)
     stream = cuda.stream()
 
     def to_device(a):
         return cuda.to_device(a, stream=stream)
 
-    def members_last(a):
-        return to_device(np.ascontiguousarray(np.moveaxis(a, 0, -1)))
-
-    device_out = [members_last(a) for a in (ends, summaries, previous, counters)]
-    device_rows = [to_device(a) for a in (status, beats, change)]
-    workspace = [cuda.device_array((*a.shape, slots), dtype=a.dtype, stream=stream)
-                 for a in allocate_member_workspace(n_stages)]
+    device_method, device_controls, device_out, next_member, waveform, workspace = \
+        kernel_arguments(n_members, slots, method, controls, to_device)
     kernel[math.ceil(slots / per_block), per_block, stream](
-        to_device(np.ascontiguousarray(params)), valve_model, to_device(tab_c),
-        to_device(tab_a), to_device(tab_b), to_device(tab_b_error), to_device(tab_dense),
-        error_order, rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-        max_steps_per_beat, members_last(starts), *device_out, *device_rows,
-        to_device(np.zeros(1, dtype=np.int64)),
-        cuda.device_array((1, N_WAVE_COLUMNS, slots), stream=stream),
-        to_device(np.zeros((1, slots), dtype=np.int64)), *workspace)
+        to_device(np.ascontiguousarray(params)), valve_model, device_method, device_controls,
+        to_device(np.ascontiguousarray(starts.T)), device_out, next_member, waveform,
+        workspace)
 
     def finish() -> None:
-        copies = [device.copy_to_host(stream=stream) for device in (*device_out, *device_rows)]
+        copies = [device.copy_to_host(stream=stream) for device in device_out]
         stream.synchronize()
-        for host, copy in zip((ends, summaries, previous, counters), copies[:4]):
+        for host, copy in zip(outputs, copies):
             host[...] = np.moveaxis(copy, -1, 0)
-        for host, copy in zip((status, beats, change), copies[4:]):
-            host[...] = copy
     return finish

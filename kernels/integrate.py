@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from popsim.kernels import layout as L
+from popsim.kernels.bundles import members_first
 from popsim.kernels.constants import member_constants
 from popsim.kernels.cycle import (
     EXTRAPOLATION_MIN_CHANGE, extrapolate_to_cycle, record_beat_start,
@@ -29,9 +30,7 @@ from popsim.kernels.stepper import (
 )
 from popsim.kernels.summary import N_SUMMARIES, beat_finalize, beat_reset, relative_change
 from popsim.kernels.valves import area_ratio
-from popsim.kernels.workspace import (
-    N_BREAKPOINTS, allocate_member_workspace, reset_workspace,
-)
+from popsim.kernels.workspace import N_BREAKPOINTS, reset_workspace
 
 # waveform rows: beat-local time, the 22 states, the 4 hold flags
 N_WAVE_COLUMNS = 1 + L.N_STATES + L.N_VALVES
@@ -103,18 +102,28 @@ def beat_breakpoints(p, c):
 
 
 @hot_kernel
-def integrate_beat(p, c, valve_model, tableau, rtol, atol, dt_fixed, max_steps_per_beat,
-                   n_active, min_step, breakpoints, n_breakpoints, step_arrays, acc, trail,
-                   n_trail, h, tally, record, wave, wave_count):
-    """One beat, t from 0 to T: steps, stops, quadratures and extrema into acc; counters into
-    tally. ``tableau`` is (c, a, b, b_error, dense, error_order) of the method, step_arrays
-    (y, y_new, k, aux_stages, scratch_state, scratch_aux, cache, held, kinds, taus, quad) the
-    step's part of the workspace (kernels/workspace.py). Compiled without reference counting,
-    like everything it calls (kernels/jit.py). Returns (status, the next step size, the trail
-    length)."""
-    tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order = tableau
-    y, y_new, k, aux_stages, scratch_state, scratch_aux, cache, held, kinds, taus, quad = \
-        step_arrays
+def integrate_beat(p, valve_model, method, controls, workspace, n_breakpoints, h, n_trail,
+                   tally, waveform):
+    """One beat, t from 0 to T: steps, stops, quadratures and extrema into workspace.acc;
+    counters into ``tally``. ``method`` (kernels/bundles.py: Method) is the tableau,
+    ``controls`` the tolerances and limits, ``workspace`` one member's (kernels/workspace.py),
+    whose first n_breakpoints breakpoints are the beat's. Compiled without reference
+    counting, like everything it calls (kernels/jit.py). Returns (status, the next step size,
+    the trail length)."""
+    tab_c, tab_a, tab_b, tab_b_error, tab_dense = (method.c, method.a, method.b,
+                                                   method.b_error, method.dense)
+    error_order = method.error_order
+    rtol, atol, dt_fixed = controls.rtol, controls.atol, controls.dt_fixed
+    max_steps_per_beat = controls.max_steps_per_beat
+    c, breakpoints, acc, trail = (workspace.constants, workspace.breakpoints, workspace.acc,
+                                  workspace.trail)
+    y, y_new, k, aux_stages = workspace.y, workspace.y_new, workspace.k, workspace.aux_stages
+    scratch_state, scratch_aux, cache = (workspace.scratch_state, workspace.scratch_aux,
+                                         workspace.cache)
+    held, kinds, taus, quad = workspace.held, workspace.kinds, workspace.taus, workspace.quad
+    record, wave, wave_count = waveform.record, waveform.wave, waveform.wave_count
+    n_active = L.N_STATES if L.HAS_LEAFLETS[valve_model] else L.N_CIRCULATION_STATES
+    min_step = MIN_STEP_FRACTION * p[L.HEART_PERIOD]
     n_stages = tab_c.shape[0]
     end = n_stages - 1
     adaptive = error_order > 0
@@ -188,49 +197,49 @@ def integrate_beat(p, c, valve_model, tableau, rtol, atol, dt_fixed, max_steps_p
 
 
 @njit(cache=True, nogil=True)
-def simulate_member(p, valve_model, tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order,
-                    rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol,
-                    max_steps_per_beat, y_start, y_end_out, summary_out, previous_out,
-                    counters_out, record, wave, wave_count):
-    """integrate_member with a workspace of its own (one member; kernels/workspace.py). It
-    releases the GIL (nogil), so a caller waiting on it still acts on signals."""
-    return integrate_member(
-        p, valve_model, (tab_c, tab_a, tab_b, tab_b_error, tab_dense, error_order),
-        (rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat),
-        y_start, (y_end_out, summary_out, previous_out, counters_out), record, wave,
-        wave_count, allocate_member_workspace(tab_c.shape[0]))
+def simulate_member(p, valve_model, method, controls, y_start, outputs, waveform, workspace):
+    """integrate_member for one member, whose outputs and workspace are a cohort of one
+    (kernels/bundles.py, members first). It releases the GIL (nogil), so a caller waiting on
+    it still acts on signals."""
+    integrate_member(p, valve_model, method, controls, y_start, members_first(outputs, 0),
+                     waveform, members_first(workspace, 0))
 
 
 @njit(cache=True)
-def integrate_member(p, valve_model, tableau, controls, y_start, outputs, record, wave,
-                     wave_count, workspace):
+def integrate_member(p, valve_model, method, controls, y_start, outputs, waveform, workspace):
     """Simulate one member to the end of its last beat, allocating nothing: ``workspace``
-    (kernels/workspace.py, WORKSPACE_NAMES order) is passed in, one member's slice of it.
+    (kernels/workspace.py, a Workspace) is one member's slice, passed in.
 
-    tableau: (c, a, b, b_error, dense, error_order) of the method; controls: (rtol, atol,
-    dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat); outputs:
-    (y_end_out, summary_out, previous_out, counters_out).
+    method (kernels/bundles.py: Method) is the tableau; controls (Controls): rtol, atol,
+    dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat; outputs (Outputs) one
+    member's slice: ends (the state at the end of the last beat run), summaries (last beat),
+    previous (the beat before), counters, and one-element status, beats and change (the last
+    beat-to-beat change); waveform (Waveform): with record, wave holds the last beat's
+    accepted points.
     y_start is the state at the start of the first beat; NaN in its first entry means the
     paper's start (initial_state).
     Runs at least n_beats_min and at most n_beats_max beats, stopping early once the largest
     beat-to-beat relative change of the summary is at most steady_tol (steady_tol <= 0: run
-    exactly n_beats_max). Fills y_end_out (the state at the end of the last beat run),
-    summary_out (last beat), previous_out (the beat before) and counters_out; with record,
-    wave holds the last beat's accepted points.
-    Returns (status, beats run, last beat-to-beat change)."""
-    error_order = tableau[5]
-    rtol, atol, dt_fixed, n_beats_min, n_beats_max, steady_tol, max_steps_per_beat = controls
-    y_end_out, summary_out, previous_out, counters_out = outputs
-    c, breakpoints, y, y_new, scratch_state, scratch_aux, k, aux_stages, cache, held, kinds, \
-        taus, quad, acc, trail, current, history, gram, coefficients = workspace
+    exactly n_beats_max)."""
+    error_order = method.error_order
+    n_beats_min, n_beats_max, steady_tol = (controls.n_beats_min, controls.n_beats_max,
+                                            controls.steady_tol)
+    dt_fixed = controls.dt_fixed
+    y_end_out, summary_out, previous_out, counters_out = (outputs.ends, outputs.summaries,
+                                                          outputs.previous, outputs.counters)
+    record, wave, wave_count = waveform.record, waveform.wave, waveform.wave_count
+    c, breakpoints, y, y_new = (workspace.constants, workspace.breakpoints, workspace.y,
+                                workspace.y_new)
+    k, aux_stages, cache, held = workspace.k, workspace.aux_stages, workspace.cache, workspace.held
+    acc, trail, current = workspace.acc, workspace.trail, workspace.current
+    history, gram, coefficients = workspace.history, workspace.gram, workspace.coefficients
     adaptive = error_order > 0
-    n_active = L.N_STATES if L.HAS_LEAFLETS[valve_model] else L.N_CIRCULATION_STATES
     period = p[L.HEART_PERIOD]
-    min_step = MIN_STEP_FRACTION * period
 
     member_constants(p, valve_model, c)
     n_breakpoints = fill_breakpoints(p, c, breakpoints)
-    reset_workspace(k, aux_stages, cache, held, kinds, taus, quad, current)
+    reset_workspace(k, aux_stages, cache, held, workspace.kinds, workspace.taus, workspace.quad,
+                    current)
     n_history = 0
     for i in range(N_SUMMARIES):
         summary_out[i] = math.nan
@@ -273,11 +282,8 @@ def integrate_member(p, valve_model, tableau, controls, y_start, outputs, record
             wave_count[0] = 0
         n_trail = observe_point(0.0, y, held, aux_stages, p, c, acc, trail, 0, record, wave,
                                 wave_count)
-        status, h, n_trail = integrate_beat(
-            p, c, valve_model, tableau, rtol, atol, dt_fixed, max_steps_per_beat, n_active,
-            min_step, breakpoints, n_breakpoints, (y, y_new, k, aux_stages, scratch_state,
-                                                   scratch_aux, cache, held, kinds, taus, quad),
-            acc, trail, n_trail, h, counters_out, record, wave, wave_count)
+        status, h, n_trail = integrate_beat(p, valve_model, method, controls, workspace,
+                                            n_breakpoints, h, n_trail, counters_out, waveform)
         if status != L.STATUS_OK:
             break
         beats_run = beat + 1
@@ -292,10 +298,11 @@ def integrate_member(p, valve_model, tableau, controls, y_start, outputs, record
 
     for j in range(L.N_STATES):
         y_end_out[j] = y[j]
-    if status != L.STATUS_OK:
-        return status, beats_run, change
-    for i in range(N_SUMMARIES):
-        summary_out[i] = current[i]
-    if steady_tol > 0.0 and not converged:
-        return L.STATUS_NOT_CONVERGED, beats_run, change
-    return L.STATUS_OK, beats_run, change
+    if status == L.STATUS_OK:
+        for i in range(N_SUMMARIES):
+            summary_out[i] = current[i]
+        if steady_tol > 0.0 and not converged:
+            status = L.STATUS_NOT_CONVERGED
+    outputs.status[0] = status
+    outputs.beats[0] = beats_run
+    outputs.change[0] = change

@@ -1,17 +1,18 @@
 """The member integrator's workspace: every array integrate_member works in, passed in by its
 caller so that the integrator allocates nothing.
 
-``allocate_member_workspace`` declares the arrays (their order is integrate_member's); a cohort
-driver derives one array per quantity with a member axis from it (``cohort_workspace``):
-members first for the CPU driver (each member's slice contiguous), members last for a GPU
-(thread m's element j of a quantity at j * n + m: neighbouring threads read neighbouring
-words). ``reset_workspace`` gives a member's slice the values the integrator starts from.
+``WORKSPACE_KINDS`` declares the arrays, each by name; ``cohort_workspace`` makes a
+``Workspace`` (a named tuple: the integrator reads each array by its name) of one array per
+quantity with a member axis: members first for the CPU driver (each member's slice
+contiguous), members last for a GPU (thread m's element j of a quantity at j * n + m:
+neighbouring threads read neighbouring words); kernels/bundles.py slices it to one member.
+``reset_workspace`` gives a member's slice the values the integrator starts from.
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
 from popsim.kernels import layout as L
 from popsim.kernels.cycle import EXTRAPOLATION_MODES
@@ -19,37 +20,45 @@ from popsim.kernels.jit import hot_kernel
 from popsim.kernels.summary import N_ACCUMULATORS, N_SUMMARIES, TRAIL_COLUMNS
 
 N_BREAKPOINTS = 5  # T1, T2, the atrial kinks D and D + Ta (mod T), the beat end T
-WORKSPACE_NAMES = (
-    "constants", "breakpoints", "y", "y_new", "scratch_state", "scratch_aux", "k",
-    "aux_stages", "cache", "held", "kinds", "taus", "quad", "acc", "trail", "current",
-    "history", "gram", "coefficients",
-)
+STAGES = None  # a length that is the method's number of stages
+# Every array integrate_member works in, declared once: name -> (dtype, a member's shape).
+WORKSPACE_KINDS = {
+    "constants": (np.float64, (L.N_CONSTANTS,)),       # member_constants
+    "breakpoints": (np.float64, (N_BREAKPOINTS,)),     # breakpoints of a beat
+    "y": (np.float64, (L.N_STATES,)),
+    "y_new": (np.float64, (L.N_STATES,)),
+    "scratch_state": (np.float64, (L.N_STATES,)),
+    "scratch_aux": (np.float64, (1, L.N_AUX)),
+    "k": (np.float64, (STAGES, L.N_STATES)),           # stage derivatives
+    "aux_stages": (np.float64, (STAGES, L.N_AUX)),     # stage outputs
+    "cache": (np.float64, (L.N_VALVES, L.N_CACHE)),    # Colebrook's warm start
+    "held": (np.int64, (L.N_VALVES,)),                 # leaflets at a stop
+    "kinds": (np.int64, (L.N_VALVES,)),                # events of a step
+    "taus": (np.float64, (L.N_VALVES,)),               # event times of a step
+    "quad": (np.float64, (L.N_QUADRATURES,)),          # a step's integrals
+    "acc": (np.float64, (N_ACCUMULATORS,)),            # the beat's summary so far
+    "trail": (np.float64, (3, TRAIL_COLUMNS)),         # the last accepted points
+    "current": (np.float64, (N_SUMMARIES,)),           # the last beat's summary
+    "history": (np.float64, (EXTRAPOLATION_MODES + 2, L.N_CIRCULATION_STATES)),  # beat starts
+    "gram": (np.float64, (EXTRAPOLATION_MODES + 1, EXTRAPOLATION_MODES + 1)),
+    "coefficients": (np.float64, (EXTRAPOLATION_MODES + 1,)),  # of the jump to the cycle
+}
+WORKSPACE_NAMES = tuple(WORKSPACE_KINDS)
+Workspace = namedtuple("Workspace", WORKSPACE_NAMES)
 
 
-@njit(cache=True)
-def allocate_member_workspace(n_stages):
-    """One member's workspace for a method of n_stages stages, in WORKSPACE_NAMES order."""
-    return (
-        np.empty(L.N_CONSTANTS),                          # constants: member_constants
-        np.empty(N_BREAKPOINTS),                          # breakpoints of a beat
-        np.empty(L.N_STATES),                             # y
-        np.empty(L.N_STATES),                             # y_new
-        np.empty(L.N_STATES),                             # scratch_state
-        np.empty((1, L.N_AUX)),                           # scratch_aux
-        np.empty((n_stages, L.N_STATES)),                 # k: stage derivatives
-        np.empty((n_stages, L.N_AUX)),                    # aux_stages: stage outputs
-        np.empty((L.N_VALVES, L.N_CACHE)),                # cache: Colebrook's warm start
-        np.empty(L.N_VALVES, dtype=np.int64),             # held: leaflets at a stop
-        np.empty(L.N_VALVES, dtype=np.int64),             # kinds: events of a step
-        np.empty(L.N_VALVES),                             # taus: event times of a step
-        np.empty(L.N_QUADRATURES),                        # quad: a step's integrals
-        np.empty(N_ACCUMULATORS),                         # acc: the beat's summary so far
-        np.empty((3, TRAIL_COLUMNS)),                     # trail: the last accepted points
-        np.empty(N_SUMMARIES),                            # current: the last beat's summary
-        np.empty((EXTRAPOLATION_MODES + 2, L.N_CIRCULATION_STATES)),  # history: beat starts
-        np.empty((EXTRAPOLATION_MODES + 1, EXTRAPOLATION_MODES + 1)),  # gram
-        np.empty(EXTRAPOLATION_MODES + 1),                # coefficients of the jump
-    )
+def workspace_kinds(n_stages: int) -> dict:
+    """WORKSPACE_KINDS with the method's number of stages in place of STAGES."""
+    return {name: (dtype, tuple(n_stages if n is STAGES else n for n in shape))
+            for name, (dtype, shape) in WORKSPACE_KINDS.items()}
+
+
+def cohort_workspace(n_members: int, n_stages: int, members_last: bool = False) -> Workspace:
+    """One array per workspace quantity with a member axis: first (CPU: a member's slice is
+    contiguous) or last (GPU: coalesced across threads)."""
+    return Workspace(**{
+        name: np.empty((*shape, n_members) if members_last else (n_members, *shape), dtype)
+        for name, (dtype, shape) in workspace_kinds(n_stages).items()})
 
 
 @hot_kernel
@@ -71,11 +80,3 @@ def reset_workspace(k, aux_stages, cache, held, kinds, taus, quad, current):
         quad[j] = 0.0
     for j in range(current.shape[0]):
         current[j] = math.nan
-
-
-def cohort_workspace(n_members: int, n_stages: int, members_last: bool = False) -> tuple:
-    """One array per workspace quantity with a member axis: first (CPU: a member's slice is
-    contiguous) or last (GPU: coalesced across threads)."""
-    one = allocate_member_workspace(n_stages)
-    return tuple(np.empty((*a.shape, n_members) if members_last else (n_members, *a.shape),
-                          dtype=a.dtype) for a in one)

@@ -16,10 +16,12 @@ import numba
 import numpy as np
 
 from popsim.kernels import layout
+from popsim.kernels.bundles import (
+    Controls, Method, Outputs, Waveform, check_bundle, method_of,
+)
 from popsim.kernels.cohort import allocate_outputs, simulate_cohort
-from popsim.kernels.workspace import cohort_workspace
+from popsim.kernels.workspace import Workspace, cohort_workspace, workspace_kinds
 from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
-from popsim.kernels.summary import N_SUMMARIES
 from popsim.kernels.tableaus import METHODS
 from popsim.devices import DEVICES, cuda_unavailable
 from popsim.errors import InputError
@@ -88,9 +90,29 @@ def check_beats(beats: int, field: str = "beats") -> int:
     return int(beats)
 
 
-def _tableau_args(settings: SolverSettings):
-    tab = settings.tableau
-    return (tab.c, tab.a, tab.b, tab.b_error, tab.dense, tab.error_order)
+def method_bundle(settings: SolverSettings) -> Method:
+    """The kernels' method: the tableau of settings.method (kernels/bundles.py)."""
+    return method_of(settings.tableau)
+
+
+def controls_bundle(settings: SolverSettings, beats_min: int, beats_max: int,
+                    steady_tol: float) -> Controls:
+    """The kernels' controls: tolerances, step limits and the steady criterion, by name."""
+    return Controls(rtol=float(settings.rtol), atol=float(settings.atol),
+                    dt_fixed=float(settings.fixed_step), n_beats_min=int(beats_min),
+                    n_beats_max=int(beats_max), steady_tol=float(steady_tol),
+                    max_steps_per_beat=int(settings.max_steps_per_beat))
+
+
+def checked_bundles(method: Method, controls: Controls, outputs: Outputs,
+                    workspace: Workspace | None, members: str = "first") -> None:
+    """check_bundle for each bundle a kernel is given (kernels/bundles.py): a field of the
+    wrong kind or shape is refused here, naming it, before a kernel reads it."""
+    check_bundle(method)
+    check_bundle(controls)
+    check_bundle(outputs, members=members)
+    if workspace is not None:
+        check_bundle(workspace, workspace_kinds(method.c.shape[0]), members=members)
 
 
 def paper_starts(n_members: int) -> np.ndarray:
@@ -147,17 +169,22 @@ def kernel_running() -> bool:
 
 def _cohort_arguments(params: np.ndarray, valve_code: int, settings: SolverSettings,
                       beats_min: int, beats_max: int, steady_tol: float,
-                      starts: np.ndarray | None) -> tuple[tuple, dict]:
-    """The cohort kernel's arguments, less the CPU's workspace, and its output arrays."""
+                      starts: np.ndarray | None) -> tuple:
+    """The cohort kernel's arguments, less the CPU's workspace: params, valve code, method,
+    controls, starts and outputs (kernels/bundles.py), checked (checked_bundles)."""
     params = np.ascontiguousarray(params, dtype=np.float64)
     n = params.shape[1]
     starts = paper_starts(n) if starts is None else np.ascontiguousarray(starts, np.float64)
-    out = allocate_outputs(n)
-    arguments = (params, check_valve_code(valve_code), *_tableau_args(settings), settings.rtol,
-                 settings.atol, settings.fixed_step, beats_min, beats_max, steady_tol,
-                 settings.max_steps_per_beat, starts, out["ends"], out["summaries"],
-                 out["previous"], out["counters"], out["status"], out["beats"], out["change"])
-    return arguments, out
+    method = method_bundle(settings)
+    controls = controls_bundle(settings, beats_min, beats_max, steady_tol)
+    outputs = allocate_outputs(n)
+    checked_bundles(method, controls, outputs, None)
+    return params, check_valve_code(valve_code), method, controls, starts, outputs
+
+
+def outputs_dict(outputs: Outputs) -> dict:
+    """The kernel's outputs as run_cohort returns them: {field: array, rows members}."""
+    return outputs._asdict()
 
 
 def launch_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
@@ -168,8 +195,9 @@ def launch_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
     runs while the caller goes on, so the next chunk can be launched before this one is
     collected and its members take the slots this one frees (kernels/gpu.py); on the CPU the
     members are integrated here."""
-    arguments, out = _cohort_arguments(params, valve_code, settings, beats_min, beats_max,
-                                       steady_tol, starts)
+    arguments = _cohort_arguments(params, valve_code, settings, beats_min, beats_max,
+                                  steady_tol, starts)
+    out = outputs_dict(arguments[-1])
     if settings.device == "cuda":
         from popsim.kernels.gpu import launch_cohort_cuda
         finish = launch_cohort_cuda(*arguments)
@@ -178,8 +206,9 @@ def launch_cohort(params: np.ndarray, valve_code: int, settings: SolverSettings,
             finish()
             return out
         return collect
-    call_interruptibly(simulate_cohort, *arguments,
-                       cohort_workspace(arguments[0].shape[1], settings.tableau.c.shape[0]))
+    workspace = cohort_workspace(arguments[0].shape[1], settings.tableau.c.shape[0])
+    check_bundle(workspace, workspace_kinds(settings.tableau.c.shape[0]), members="first")
+    call_interruptibly(simulate_cohort, *arguments, workspace)
     return lambda: out
 
 
@@ -212,10 +241,10 @@ def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None 
     ``say`` is told once that the kernels are being compiled, and then how long it took.
     Returns the seconds it took (0 where this process has them already)."""
     vector = np.zeros((layout.N_PARAMS, 1))
-    arguments, _ = _cohort_arguments(vector, 0, settings, 1, 1, 0.0, None)
+    arguments = _cohort_arguments(vector, 0, settings, 1, 1, 0.0, None)
     n_stages = settings.tableau.c.shape[0]
-    member_arguments = _member_arguments(vector[:, 0], 0, settings, 1, 1, 0.0, None, 1)
-    pending = [(simulate_member, _signature(member_arguments))]
+    one_member = member_arguments(vector[:, 0], 0, settings, 1, 1, 0.0, None, 1)
+    pending = [(simulate_member, _signature(one_member))]
     if settings.device == "cuda":
         from popsim.kernels.gpu import cohort_kernel_for
         gpu_pending = cohort_kernel_for.cache_info().currsize == 0
@@ -251,18 +280,23 @@ def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None 
     return elapsed
 
 
-def _member_arguments(vector: np.ndarray, valve_code: int, settings: SolverSettings,
-                      beats_min: int, beats_max: int, steady_tol: float, start,
-                      max_rows: int) -> tuple:
-    """The one-member kernel's arguments (simulate_member), its outputs among them: y_end,
-    summary, previous, counters, wave and wave_count."""
+def member_arguments(vector: np.ndarray, valve_code: int, settings: SolverSettings,
+                     beats_min: int, beats_max: int, steady_tol: float, start,
+                     max_rows: int, record: bool = True) -> tuple:
+    """The one-member kernel's arguments (simulate_member): params, valve code, method,
+    controls, start, outputs, waveform and workspace, the outputs and workspace a cohort of
+    one (kernels/bundles.py); with ``record``, the waveform keeps the last beat's points."""
     y_start = paper_starts(1)[0] if start is None else np.ascontiguousarray(start, np.float64)
+    method = method_bundle(settings)
+    controls = controls_bundle(settings, beats_min, beats_max, steady_tol)
+    outputs = allocate_outputs(1)
+    workspace = cohort_workspace(1, method.c.shape[0])
+    checked_bundles(method, controls, outputs, workspace)
+    waveform = Waveform(record=bool(record), wave=np.empty((max_rows, N_WAVE_COLUMNS)),
+                        wave_count=np.zeros(1, dtype=np.int64))
+    check_bundle(waveform)
     return (np.ascontiguousarray(vector, dtype=np.float64), check_valve_code(valve_code),
-            *_tableau_args(settings), settings.rtol, settings.atol, settings.fixed_step,
-            beats_min, beats_max, steady_tol, settings.max_steps_per_beat, y_start,
-            np.empty(layout.N_STATES), np.full(N_SUMMARIES, np.nan),
-            np.full(N_SUMMARIES, np.nan), np.zeros(layout.N_COUNTERS, dtype=np.int64), True,
-            np.empty((max_rows, N_WAVE_COLUMNS)), np.zeros(1, dtype=np.int64))
+            method, controls, y_start, outputs, waveform, workspace)
 
 
 def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: SolverSettings,
@@ -270,15 +304,12 @@ def run_member_with_waveform(vector: np.ndarray, valve_code: int, settings: Solv
                              steady_tol: float = 0.0, beats_min: int | None = None):
     """One member, recording the last beat's accepted points: exactly ``beats`` beats, or with
     steady_tol > 0 from beats_min up to ``beats`` until the beat-to-beat change is below it."""
-    arguments = _member_arguments(vector, valve_code, settings,
-                                  beats if beats_min is None else beats_min, beats,
-                                  steady_tol, start, max_rows)
-    status, n_beats, change = call_interruptibly(simulate_member, *arguments)
-    y_end, summary, previous, counters, _, wave, wave_count = arguments[-7:]
-    return dict(summaries=summary[None], previous=previous[None], counters=counters[None],
-                status=np.array([status]), beats=np.array([n_beats]), change=np.array([change]),
-                ends=y_end[None],
-                wave=wave[: wave_count[0]])
+    arguments = member_arguments(vector, valve_code, settings,
+                                 beats if beats_min is None else beats_min, beats,
+                                 steady_tol, start, max_rows)
+    call_interruptibly(simulate_member, *arguments)
+    outputs, waveform = arguments[5], arguments[6]
+    return dict(outputs_dict(outputs), wave=waveform.wave[: waveform.wave_count[0]])
 
 
 def status_name(code: int) -> str:

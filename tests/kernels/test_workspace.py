@@ -4,13 +4,13 @@ result does not depend on what the workspace held before."""
 import numpy as np
 import pytest
 
-from popsim.solver import SolverSettings, _tableau_args, paper_starts
+from popsim.solver import SolverSettings, controls_bundle, method_bundle, paper_starts
 from popsim.kernels import layout as L
 from popsim.kernels.cohort import allocate_outputs, simulate_cohort
 from popsim.kernels.constants import member_constants_py
 from popsim.kernels.integrate import beat_breakpoints, fill_breakpoints
 from popsim.kernels.workspace import (
-    N_BREAKPOINTS, WORKSPACE_NAMES, allocate_member_workspace, cohort_workspace,
+    N_BREAKPOINTS, WORKSPACE_NAMES, Workspace, cohort_workspace, workspace_kinds,
 )
 from popsim.model.cases import patient_vector
 from popsim.model.valve_models import valve_model_code
@@ -43,13 +43,15 @@ def test_breakpoints_are_sorted_without_building_an_array(delay, period):
 
 
 def test_workspace_declares_every_array_once():
-    one = allocate_member_workspace(7)
-    assert len(one) == len(WORKSPACE_NAMES)
+    kinds = workspace_kinds(7)
+    assert tuple(kinds) == WORKSPACE_NAMES == Workspace._fields
+    assert kinds["k"][1] == (7, L.N_STATES) and kinds["aux_stages"][1] == (7, L.N_AUX)
     first = cohort_workspace(5, 7)
     last = cohort_workspace(5, 7, members_last=True)
-    for a, f, z in zip(one, first, last):
-        assert f.shape == (5, *a.shape) and z.shape == (*a.shape, 5)
-        assert f.dtype == a.dtype == z.dtype
+    for name, (dtype, shape) in kinds.items():
+        f, z = getattr(first, name), getattr(last, name)
+        assert f.shape == (5, *shape) and z.shape == (*shape, 5), name
+        assert f.dtype == dtype == z.dtype, name
 
 
 @pytest.mark.parametrize("model", ["M1", "M3"])
@@ -63,11 +65,9 @@ def test_a_members_rows_do_not_depend_on_what_its_workspace_held(model):
         workspace = cohort_workspace(3, settings.tableau.c.shape[0])
         for array in workspace:
             array.fill(fill)
-        simulate_cohort(params, code, *_tableau_args(settings), settings.rtol, settings.atol,
-                        settings.fixed_step, 2, 6, 1e-3, settings.max_steps_per_beat,
-                        paper_starts(3), out["ends"], out["summaries"], out["previous"],
-                        out["counters"], out["status"], out["beats"], out["change"], workspace)
-        return out
+        simulate_cohort(params, code, method_bundle(settings),
+                        controls_bundle(settings, 2, 6, 1e-3), paper_starts(3), out, workspace)
+        return out._asdict()
 
     clean, dirty = run(0), run(-7)
     for key in clean:
