@@ -140,14 +140,17 @@ def call_interruptibly(kernel: Callable, *arguments):
     which the command line turns into Ctrl-C) interrupts the caller within a fraction of a
     second instead of after the call, which can take minutes. An interrupted call is left to
     finish in the background and its outputs are never read; the command line ends the
-    process at once (kernel_running). Off the main thread, where no signal arrives, the
-    kernel is called directly."""
+    process at once (kernel_running). The kernel's thread runs on the caller's number of
+    Numba threads (set_num_threads holds for the thread that calls it only). Off the main
+    thread, where no signal arrives, the kernel is called directly."""
     if threading.current_thread() is not threading.main_thread():
         return kernel(*arguments)
     outcome: dict = {}
+    threads = numba.get_num_threads()  # Numba's thread count is per thread: handed on
 
     def call() -> None:
         try:
+            numba.set_num_threads(threads)
             outcome["value"] = kernel(*arguments)
         except BaseException as err:  # handed to the caller below
             outcome["error"] = err

@@ -147,3 +147,29 @@ def test_steady_state_stops_early_and_flags_non_convergence():
     capped = run_cohort(params, L.M2, settings, 2, 3, 1e-9)
     assert np.all(capped["status"] == L.STATUS_NOT_CONVERGED)
     assert np.all(capped["beats"] == 3)
+
+
+@numba.njit(parallel=True, cache=True)
+def threads_used(n):
+    """The Numba thread ids a prange loop of n iterations ran on."""
+    ids = np.zeros(n, dtype=np.int64)
+    for i in numba.prange(n):
+        ids[i] = numba.get_thread_id()
+    return np.unique(ids)
+
+
+def test_the_kernels_thread_runs_on_the_callers_thread_count():
+    """set_num_threads holds for the calling thread only, and the solver runs a kernel in a
+    thread of its own (call_interruptibly): --threads 1 must reach it."""
+    from popsim.solver import call_interruptibly
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        assert call_interruptibly(numba.get_num_threads) == 1
+        assert call_interruptibly(threads_used, 10_000).tolist() == [0]
+        if numba.config.NUMBA_NUM_THREADS >= 2:
+            numba.set_num_threads(2)
+            assert call_interruptibly(numba.get_num_threads) == 2
+    finally:
+        numba.set_num_threads(before)
