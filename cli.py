@@ -87,7 +87,7 @@ OPTION_FIELDS = {"valve", "case", "area", "beats", "method", "dt", "rtol", "atol
                  "areas", "by", "samples", "parameters", "scheduler", "address", "workers",
                  "color-by", "json", "steady", "device", "targets", "figure", "walkers",
                  "steps", "members", "heart-rate", "contractility", "iterations", "fit",
-                 "accept", "prosthesis", "catalogue"}
+                 "accept", "prosthesis", "catalogue", "overwrite"}
 ARGUMENT_FIELDS = {"RESULTS": "RESULTS", "kind": "KIND", "KIND": "KIND",
                    "WIDE": "WIDE", "POSTERIOR": "POSTERIOR", "COHORT": "COHORT"}  # positional
 DEBUG_VARIABLE = "POPSIM_DEBUG"  # set (to anything but 0) to see tracebacks
@@ -181,14 +181,27 @@ def _default_output(source: Path, tail: str, field: str) -> Path:
     return source.with_name(source.stem + tail)
 
 
-def _check_table_target(out: Path, inputs: tuple[Path, ...] = ()) -> None:
+def _check_table_target(out: Path, inputs: tuple[Path, ...] = (),
+                        overwrite: bool = False) -> None:
     """A summary table's path: .parquet or .csv, writable, not someone else's file, not one of
-    the command's ``inputs``."""
+    the command's ``inputs``, not an existing result unless ``overwrite``."""
     from popsim.io.guard import check_not_an_input, check_output_path, check_parquet_target
     check_not_an_input(out, inputs)
-    check_output_path(out, "out", TABLE_SUFFIXES)
+    check_output_path(out, "out", TABLE_SUFFIXES, overwrite=overwrite)
     if out.suffix.lower() == ".parquet":
-        check_parquet_target(out)
+        check_parquet_target(out, overwrite=overwrite)
+
+
+def _check_table_and_figure(out: Path, figure: Path, inputs: tuple[Path, ...],
+                            overwrite: bool) -> None:
+    """A calibration's Parquet table and figure: neither an input, nor an existing result
+    unless ``overwrite``."""
+    from popsim.io.guard import check_not_an_input, check_output_path, check_parquet_target
+    from popsim.plots.figures import FORMATS
+    check_not_an_input(out, inputs)
+    check_not_an_input(figure, inputs, "figure")
+    check_parquet_target(out, overwrite=overwrite)
+    check_output_path(figure, "figure", tuple(FORMATS), overwrite=overwrite)
 
 
 def _finite_or_none(value):
@@ -221,6 +234,13 @@ def _popsim(
 # ---------------------------------------------------------------- options shared by commands
 def _valve_option(panel: str = MODEL):
     return _option("M3", help=VALVE_HELP, panel=panel)
+
+
+OVERWRITE_HELP = "Replace an existing output (without it, popsim refuses to write over one)."
+
+
+def _overwrite_option():
+    return _flag(False, "--overwrite", OVERWRITE_HELP, OUTPUT)
 
 
 def _device_option():
@@ -318,10 +338,11 @@ def simulate(
                                     f"{COHORT_ATOL_TEXT} with --steady.", panel=SOLVER),
     as_json: bool = _flag(False, "--json", "Print one JSON object instead of a table.", OUTPUT),
     waveform: Optional[Path] = _option(None, help=WAVEFORM_HELP, panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """Simulate the paper's patient (or one cohort member) and print its last beat: the
     beat summary, the clinical measures, the solver's work and the beat-to-beat change."""
-    _check_waveform_target(waveform, member)
+    _check_waveform_target(waveform, member, overwrite)
     if member is not None:
         from popsim.virtual_cohort.member import simulate_member_row
         result = simulate_member_row(member, waveform=waveform is not None)
@@ -348,7 +369,8 @@ def simulate(
         print(f"waveform of the last beat: {waveform}")
 
 
-def _check_waveform_target(waveform: Path | None, member: str | None) -> None:
+def _check_waveform_target(waveform: Path | None, member: str | None,
+                           overwrite: bool = False) -> None:
     """--waveform: a Parquet path that may be written, and not the member's own file."""
     if waveform is None:
         return
@@ -356,7 +378,7 @@ def _check_waveform_target(waveform: Path | None, member: str | None) -> None:
     from popsim.virtual_cohort.member import member_file
     if member is not None:
         check_not_an_input(waveform, (member_file(member),), "waveform")
-    check_parquet_target(waveform, "waveform")
+    check_parquet_target(waveform, "waveform", overwrite=overwrite)
 
 
 def _print_simulation(result, title: str, steady: bool) -> None:
@@ -383,7 +405,7 @@ def _print_simulation(result, title: str, steady: bool) -> None:
           "  (largest relative change of the summary from the beat before)")
 
 
-def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device, out):
+def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device, out, overwrite):
     """The one-group request of a sensitivity analysis (its opening: an area, a grade's
     middle area or a paper case) and the words that say where it is; ``out`` checked as the
     indices' table."""
@@ -396,7 +418,7 @@ def _sensitivity_request(area, grade, case, valve, spec, set_, seed, device, out
         raise InputError("area", "given, or --grade or --case instead (exactly one)")
     if area is not None:
         check_opening_area(area, "area", "")
-    _check_table_target(out)
+    _check_table_target(out, overwrite=overwrite)
     where = f"case {case}"
     if grade is not None:
         if grade.value == "all" or band_midpoint(grade.value) is None:
@@ -450,6 +472,7 @@ def cohort(
     out: Optional[Path] = _option(None, help=COHORT_OUT_HELP, panel=OUTPUT),
     resume: bool = _flag(False, "--resume", "Continue an interrupted run of the same request: "
                          "only the missing chunks are computed.", OUTPUT),
+    overwrite: bool = _overwrite_option(),
     chunk_size: Optional[int] = _chunk_option("; with --scheduler dask, per partition (one "
                                               "task, one file)"),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
@@ -493,7 +516,8 @@ def _run_options(kind: dict, options: dict):
                       steady_tol=options["steady_tol"], max_beats=options["max_beats"],
                       rtol=options["rtol"], atol=options["atol"], start=options["start"].value,
                       chunk_size=options["chunk_size"], device=options["device"].value,
-                      out=options["out"], resume=options["resume"], threads=options["threads"])
+                      out=options["out"], resume=options["resume"], threads=options["threads"],
+                      overwrite=options["overwrite"])
 
 
 def _run_request(run, quiet: bool, scheduler: str = "local", address: str | None = None,
@@ -509,11 +533,11 @@ def _run_request(run, quiet: bool, scheduler: str = "local", address: str | None
     request = run.cohort_request()
     if scheduler == "dask":
         from popsim.cluster.client import prepare_dask_run
-        members = prepare_dask_run(request, out, resume)
+        members = prepare_dask_run(request, out, resume, run.overwrite)
     else:
         from popsim.virtual_cohort.run import prepare_run
         used = set_threads(threads)
-        members = prepare_run(request, out, resume)
+        members = prepare_run(request, out, resume, overwrite=run.overwrite)
     progress = Progress(request.size, quiet=quiet)
     command = " ".join(["popsim", *sys.argv[1:]])
     groups = request.groups if len(request.groups) <= 6 else [
@@ -590,6 +614,7 @@ def sweep(
                            "(see popsim cohort -h).", panel=SOLVER),
     out: Path = _option(Path("sweep.parquet"), help="Output Parquet file.", panel=OUTPUT),
     resume: bool = _flag(False, "--resume", "Continue an interrupted sweep.", OUTPUT),
+    overwrite: bool = _overwrite_option(),
     chunk_size: Optional[int] = _chunk_option("; with --scheduler dask, per partition"),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
     threads: Optional[int] = _option(None, help="Threads (default: all cores).",
@@ -621,6 +646,7 @@ def analyze(
                                 "for a sweep).", panel=OUTPUT),
     out: Optional[Path] = _option(None, help="Summary table, .parquet or .csv (default "
                                   "RESULTS-summary.parquet).", panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """Per grade or area: median, IQR and 5-95% of the catheter and Doppler mean gradients, peak
     gradient, Doppler peak velocity, stroke volume and its index, LVEF, cardiac output and LV
@@ -630,7 +656,7 @@ def analyze(
     from popsim.analysis.summaries import describe, format_table, read_results, unweighted_groups
 
     out = out or _default_output(results, "-summary.parquet", "RESULTS")
-    _check_table_target(out, (results,))
+    _check_table_target(out, (results,), overwrite)
     frame = read_results(results, ["status"])
     from popsim.io.columns import is_trial_table
     if is_trial_table(frame):  # a trial (popsim implant): per prosthesis and size
@@ -675,6 +701,7 @@ def sensitivity(
                         panel=COHORT),
     out: Path = _option(Path("sobol.parquet"), help="Indices, .parquet or .csv.",
                         panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
     threads: Optional[int] = _option(None, help="Threads (default: all cores).",
                                      panel=SCALE_OUT),
@@ -691,7 +718,7 @@ def sensitivity(
     )
 
     request, where = _sensitivity_request(area, grade, case, valve, spec, set_, seed, device,
-                                          out)
+                                          out, overwrite)
     set_threads(threads)
     names = parameters.split(",") if parameters else None
     problem = problem_from_spec(request.spec, names, tuple(request.sets))
@@ -769,6 +796,7 @@ def plot(
                                              "popsim sensitivity (sobol).", metavar="RESULTS"),
     out: Optional[Path] = _option(None, help="Image file, .png, .svg or .pdf (default "
                                   "KIND.png).", panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
     color_by: Optional[str] = _option(None, help="gradient-area: colour the members by this "
                                       "column, e.g. flow_gradient_class.", panel=OUTPUT),
     by: Optional[str] = _option(None, help="distributions: group by this column (default "
@@ -789,7 +817,7 @@ def plot(
     from popsim.io.guard import check_output_path
 
     out = out or Path(f"{kind.value}.png")
-    check_output_path(out, "out", plots.FORMATS)
+    check_output_path(out, "out", plots.FORMATS, overwrite=overwrite)
     if kind.value != "waveforms" and results is None:
         raise InputError("RESULTS", f"a results file for {kind.value}")
     if kind.value == "waveforms":
@@ -826,6 +854,7 @@ def calibrate_population(
                                   "RESULTS-calibrated.parquet).", panel=OUTPUT),
     figure: Optional[Path] = _option(None, help="The fit per observable, PNG, SVG or PDF "
                                      "(default RESULTS-calibrated.png).", panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """Maximum-entropy weights for the members of a cohort so that the weighted cohort has a
     real population's published means and standard deviations (and correlations), each
@@ -836,15 +865,12 @@ def calibrate_population(
     from popsim.calibration.population import describe_fit, fit_population, weighted_table
     from popsim.calibration.targets import load_targets
     from popsim.io.files import write_table_atomically
-    from popsim.io.guard import check_not_an_input, check_output_path, check_parquet_target
     from popsim.io.read import read_table
     from popsim.plots import figures as plots
 
     out = out or _default_output(results, "-calibrated.parquet", "RESULTS")
     figure = figure or out.with_suffix(".png")
-    check_not_an_input(out, (results,))
-    check_parquet_target(out)
-    check_output_path(figure, "figure", tuple(plots.FORMATS))
+    _check_table_and_figure(out, figure, (results,), overwrite)
     chosen = [load_targets(t) for t in targets or [None]]
     table = read_table(results)
     frame = table.to_pandas()
@@ -896,6 +922,7 @@ def calibrate_definition(
                               "with a bigger stroke volume, where the targets say so "
                               "(docs/population.md).", MODEL),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """Fit the wide definition's parameters so that an unweighted cohort drawn from the new
     definition has the targets' means and SDs: maximum-entropy weights, each parameter's
@@ -907,7 +934,7 @@ def calibrate_definition(
     from popsim.virtual_cohort.members import set_threads
 
     run = DefinitionRun.prepare(results, [t for t in targets], out, fit, iterations, members,
-                                seed, resume, quiet, accept, couple_body)
+                                seed, resume, quiet, accept, couple_body, overwrite)
     set_threads(threads)
     print(run.execute())
 
@@ -933,6 +960,7 @@ def calibrate_patient(
     figure: Optional[Path] = _option(None, help="Corner plot, PNG, SVG or PDF (default "
                                      "PATIENT-posterior.png).", panel=OUTPUT),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """A posterior over the cohort definition's uncertain parameters and the aortic opening
     area given one patient's measurements (Gaussian errors), by emcee's ensemble sampler with
@@ -944,14 +972,12 @@ def calibrate_patient(
     from popsim.errors import InputError
     from popsim.cohorts.spec import load_spec
     from popsim.io.files import write_table_atomically
-    from popsim.io.guard import check_output_path, check_parquet_target
     from popsim.progress import Progress
     from popsim.plots import figures as plots
 
     out = out or _default_output(patient, "-posterior.parquet", "PATIENT")
     figure = figure or out.with_suffix(".png")
-    check_parquet_target(out)
-    check_output_path(figure, "figure", tuple(plots.FORMATS))
+    _check_table_and_figure(out, figure, (patient,), overwrite)
     if members < 1:
         raise InputError("members", "an integer >= 1", members)
     model = PatientModel(parse_patient(read_patient(patient)), valve.value, load_spec(spec))
@@ -989,6 +1015,7 @@ def whatif(
                                              "elastance.", panel=MODEL),
     out: Optional[Path] = _option(None, help="Predictions, .parquet or .csv (default "
                                   "POSTERIOR-whatif.csv).", panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """Re-simulate every member of the table as calibrated and under each change asked (each
     area of --area on its own; --heart-rate and --contractility together), and report the
@@ -998,7 +1025,7 @@ def whatif(
     from popsim.calibration.whatif import Scenario, format_predictions, predict
 
     out = out or _default_output(posterior, "-whatif.csv", "POSTERIOR")
-    _check_table_target(out, (posterior,))
+    _check_table_target(out, (posterior,), overwrite)
     scenarios = [Scenario()]
     if area is not None:
         scenarios += [Scenario(area_cm2=a) for a in _parse_areas(area)]
@@ -1038,6 +1065,7 @@ def implant(
                                   "COHORT-trial.parquet).", panel=OUTPUT),
     resume: bool = _flag(False, "--resume", "Continue an interrupted trial of the same "
                          "request: only the missing chunks are computed.", OUTPUT),
+    overwrite: bool = _overwrite_option(),
     chunk_size: Optional[int] = _option(None, help="Pairs of member and prosthesis per saved "
                                         "chunk (default 250).", panel=OUTPUT),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
@@ -1057,11 +1085,12 @@ def implant(
             _shipped_families()) + " or a catalogue file)")
     _run_trial(cohort, (prosthesis, catalogue), seed,
                out or _default_output(cohort, "-trial.parquet", "COHORT"), resume, chunk_size,
-               quiet, threads)
+               quiet, threads, overwrite)
 
 
 def _run_trial(cohort: Path, families: tuple[list, list], seed: int, out: Path, resume: bool,
-               chunk_size: int | None, quiet: bool, threads: int | None) -> None:
+               chunk_size: int | None, quiet: bool, threads: int | None,
+               overwrite: bool = False) -> None:
     """Run a trial (popsim.prosthesis.trial) here, with its progress and its one-line report."""
     from popsim.prosthesis.trial import CHUNK_SIZE, load_trial_request, prepare_trial, run_trial
     from popsim.progress import Progress
@@ -1070,7 +1099,7 @@ def _run_trial(cohort: Path, families: tuple[list, list], seed: int, out: Path, 
     used = set_threads(threads)
     request = load_trial_request(cohort, families[0], seed,
                                  CHUNK_SIZE if chunk_size is None else chunk_size, families[1])
-    plan = prepare_trial(request, out, resume)
+    plan = prepare_trial(request, out, resume, overwrite)
     progress = Progress(request.size, quiet=quiet)
     if not quiet:
         print(f"popsim implant: {request.n} members x {len(request.prostheses)} prostheses ("
@@ -1128,15 +1157,17 @@ def export(
                                    metavar="RESULTS"),
     out: Optional[Path] = _option(None, help="CSV file (default RESULTS with .csv).",
                                   panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """Write a popsim table as CSV (one header line; categories as their names; NaN as an
     empty field), for tools that do not read Parquet. Units: docs/columns.md."""
     from popsim.io.files import write_csv_atomically
-    from popsim.io.guard import check_output_path
+    from popsim.io.guard import check_not_an_input, check_output_path
     from popsim.io.read import read_table
 
     out = out or _default_output(results, ".csv", "RESULTS")
-    check_output_path(out, "out", (".csv",))
+    check_not_an_input(out, (results,))
+    check_output_path(out, "out", (".csv",), overwrite=overwrite)
     table = read_table(results)
     with _writing(out):
         write_csv_atomically(table, out)
@@ -1150,6 +1181,7 @@ def bench(
                         "minute).", OUTPUT),
     as_json: Optional[Path] = _option(None, "--json", help="Also write the results as JSON to "
                                       "this file.", panel=OUTPUT),
+    overwrite: bool = _overwrite_option(),
 ):
     """popsim against scipy's solve_ivp (RK45, LSODA) and, where it is installed, numbalsoda
     (DOP853, LSODA; valve model 1 only, it has no events) on the same model and members, in
@@ -1164,7 +1196,7 @@ def bench(
                         'installed: pip install scipy (or pip install ".[test]")')
     if as_json is not None:
         from popsim.io.guard import check_output_path
-        check_output_path(as_json, "json", (".json",))
+        check_output_path(as_json, "json", (".json",), overwrite=overwrite)
     print("popsim bench" + (" --quick" if quick else "") + ": 10 beats per member, compile "
           "time excluded (every method runs once first)")
     report = run_benchmark(quick=quick)

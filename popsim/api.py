@@ -50,6 +50,7 @@ class RunRequest:
     out: str | Path | None = None     # None: the rows only (a temporary file)
     resume: bool = False
     threads: int | None = None
+    overwrite: bool = False           # replace an existing ``out``
 
     def cohort_request(self) -> CohortRequest:
         """The validated CohortRequest (a case without ``spec``: the nominal definition
@@ -70,20 +71,21 @@ def cohort(n: int = 10_000, grade: str | None = "severe", *, case: int | None = 
            resume: bool = False, threads: int | None = None, steady_tol: float = STEADY_TOL,
            max_beats: int = MAX_BEATS, rtol: float = COHORT_RTOL, atol: float = COHORT_ATOL,
            start: str = "fitted", chunk_size: int | None = None, device: str = "cpu",
-           progress: bool = False) -> pd.DataFrame:
+           progress: bool = False, overwrite: bool = False) -> pd.DataFrame:
     """A virtual cohort at steady state, one row per member (docs/columns.md), as
     ``popsim cohort`` computes it: ``n`` members per grade (``grade`` one of none, mild,
     moderate, severe, critical or all) or of the paper's ``case`` 1..5. With ``out`` the
-    Parquet file is written there too (and an interrupted run continues with
-    ``resume=True``); ``device="cuda"`` runs the members on an NVIDIA GPU (popsim[cuda]);
+    Parquet file is written there too (an existing file is replaced only with
+    ``overwrite=True``, and an interrupted run continues with ``resume=True``);
+    ``device="cuda"`` runs the members on an NVIDIA GPU (popsim[cuda]);
     ``progress`` shows the stages on standard error."""
     if case is not None:
         grade = None
     return _run(RunRequest(
         dict(n=n, grade=grade, case=case), valve=valve, seed=seed, spec=spec, sets=sets,
         steady_tol=steady_tol, max_beats=max_beats, rtol=rtol, atol=atol, start=start,
-        chunk_size=chunk_size, device=device, out=out, resume=resume, threads=threads),
-        progress)
+        chunk_size=chunk_size, device=device, out=out, resume=resume, threads=threads,
+        overwrite=overwrite), progress)
 
 
 def sweep(areas, n: int = 200, *, valve: str = "M3", seed: int = 0,
@@ -91,7 +93,8 @@ def sweep(areas, n: int = 200, *, valve: str = "M3", seed: int = 0,
           out: str | Path | None = None, resume: bool = False, threads: int | None = None,
           steady_tol: float = STEADY_TOL, max_beats: int = MAX_BEATS, rtol: float = COHORT_RTOL,
           atol: float = COHORT_ATOL, start: str = "fitted", chunk_size: int | None = None,
-          device: str = "cpu", progress: bool = False) -> pd.DataFrame:
+          device: str = "cpu", progress: bool = False,
+          overwrite: bool = False) -> pd.DataFrame:
     """The same ``n`` patients at every aortic opening area of ``areas`` [cm2], as
     ``popsim sweep`` computes them: one row per patient and area, ``patient_id`` shared across
     the areas, ``area_cm2`` exactly as given."""
@@ -102,8 +105,8 @@ def sweep(areas, n: int = 200, *, valve: str = "M3", seed: int = 0,
     return _run(RunRequest(
         dict(n=n, grade=None, areas=areas), valve=valve, seed=seed, spec=spec, sets=sets,
         steady_tol=steady_tol, max_beats=max_beats, rtol=rtol, atol=atol, start=start,
-        chunk_size=chunk_size, device=device, out=out, resume=resume, threads=threads),
-        progress)
+        chunk_size=chunk_size, device=device, out=out, resume=resume, threads=threads,
+        overwrite=overwrite), progress)
 
 
 def _run(run: RunRequest, progress: bool) -> pd.DataFrame:
@@ -114,9 +117,9 @@ def _run(run: RunRequest, progress: bool) -> pd.DataFrame:
     set_threads(run.threads)
     report = Progress(request.size, quiet=not progress)
     try:
-        return _rows_of(lambda path, resume: run_to_parquet(request, path, resume=resume,
-                                                            progress=report),
-                        out, run.resume, "cohort.parquet")
+        return _rows_of(lambda path, resume: run_to_parquet(
+            request, path, resume=resume, progress=report, overwrite=run.overwrite),
+            out, run.resume, "cohort.parquet")
     finally:
         report.close()
 
@@ -135,12 +138,13 @@ def _rows_of(write, out, resume: bool, name: str) -> pd.DataFrame:
 
 def implant(cohort: str | Path, prostheses, *, seed: int = 0, out: str | Path | None = None,
             resume: bool = False, threads: int | None = None, chunk_size: int | None = None,
-            progress: bool = False) -> pd.DataFrame:
+            progress: bool = False, overwrite: bool = False) -> pd.DataFrame:
     """A valve-replacement trial of a cohort file, as ``popsim implant`` runs it: each member
     sized each prosthesis of ``prostheses`` (shipped family names, ``sapien3``, ``evolut_pro``,
     ``perimount_magna``, or catalogue .toml files), one row per member and prosthesis
     (docs/valve_replacement.md). With ``out`` the Parquet file is written there too (an
-    interrupted trial continues with ``resume=True``)."""
+    existing file replaced only with ``overwrite=True``; an interrupted trial continues with
+    ``resume=True``)."""
     from popsim.prosthesis.trial import CHUNK_SIZE, load_trial_request, run_trial
 
     if isinstance(prostheses, (str, Path)):
@@ -153,7 +157,7 @@ def implant(cohort: str | Path, prostheses, *, seed: int = 0, out: str | Path | 
     report = Progress(request.size, quiet=not progress)
     try:
         return _rows_of(lambda path, again: run_trial(request, path, resume=again,
-                                                      progress=report),
+                                                      progress=report, overwrite=overwrite),
                         out, resume, "trial.parquet")
     finally:
         report.close()

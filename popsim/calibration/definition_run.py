@@ -21,7 +21,7 @@ from popsim.cohorts.spec import CohortSpec, parse_spec
 from popsim.solver import SolverSettings
 from popsim.errors import InputError
 from popsim.io.files import atomic_path
-from popsim.io.guard import check_output_path
+from popsim.io.guard import check_not_an_input, check_output_path
 from popsim.progress import Progress
 from popsim.io.read import read
 from popsim.virtual_cohort.run import run_to_parquet
@@ -40,6 +40,11 @@ def fitting_targets(targets: TargetSet) -> TargetSet:
         raise InputError("targets", "a file with targets the definition is fitted to (not "
                          "only " + ", ".join(left_out) + ")", targets.name)
     return kept
+
+
+def iterations_folder(out: Path) -> Path:
+    """Where a calibration writing ``out`` keeps its finished iterations."""
+    return out.with_name(out.name + ".iterations")
 
 
 @dataclass(frozen=True)
@@ -95,9 +100,16 @@ class DefinitionRun:
     @classmethod
     def prepare(cls, paths, targets, out: Path, fit: str | None, iterations: int,
                 members: int | None, seed: int, resume: bool, quiet: bool,
-                accept: float = ACCEPT_SHARE, couple_body: bool = False) -> "DefinitionRun":
-        """Every check that can refuse the run, before any work."""
-        check_output_path(Path(out), "out", (".toml",))
+                accept: float = ACCEPT_SHARE, couple_body: bool = False,
+                overwrite: bool = False) -> "DefinitionRun":
+        """Every check that can refuse the run, before any work: an output that is one of
+        the inputs (a targets file, say) or an existing definition without ``overwrite``."""
+        check_not_an_input(Path(out), [*map(Path, paths), *map(Path, targets)])
+        folder = iterations_folder(Path(out))
+        if folder.exists() and not resume:
+            raise InputError("out", f"a path whose {folder.name}/ does not exist yet (it "
+                             "holds an earlier run: --resume continues it)", str(out))
+        check_output_path(Path(out), "out", (".toml",), overwrite=overwrite or resume)
         if not 1 <= iterations <= MAX_ITERATIONS:
             raise InputError("iterations", f"an integer in [1, {MAX_ITERATIONS}]", iterations)
         if not 0.0 < accept <= 1.0:
@@ -114,14 +126,11 @@ class DefinitionRun:
         run = cls(wides, spec, [fitting_targets(load_targets(t)) for t in targets],
                   check_fit_names(spec, names), Path(out), iterations, members, seed, resume,
                   quiet, accept, couple_body)
-        if run.folder.exists() and not resume:
-            raise InputError("out", f"a path whose {run.folder.name}/ does not exist yet (it "
-                             "holds an earlier run: --resume continues it)", str(out))
         return run
 
     @property
     def folder(self) -> Path:
-        return self.out.with_name(self.out.name + ".iterations")
+        return iterations_folder(self.out)
 
     @property
     def about(self) -> str:

@@ -167,23 +167,26 @@ def _unregister(client) -> None:
         client.unregister_worker_plugin(PLUGIN_NAME)
 
 
-def prepare_dask_run(request: CohortRequest, out: Path, resume: bool) -> Members:
+def prepare_dask_run(request: CohortRequest, out: Path, resume: bool,
+                     overwrite: bool = False) -> Members:
     """popsim.virtual_cohort.run.prepare_run for a dataset directory: every refusal before a
     cluster is started or contacted, and before anything is created."""
     from popsim.io.guard import RUN_SIBLINGS, check_output_path, check_parquet_target
     from popsim.virtual_cohort.run import prepare_run
     out = Path(out)
     if out.is_file():  # a dataset replaces a file only where that file is popsim's Parquet
-        check_parquet_target(out, beside=RUN_SIBLINGS)
+        check_parquet_target(out, beside=RUN_SIBLINGS, overwrite=overwrite or resume)
     else:
-        check_output_path(out, "out", (".parquet",), directory=True, beside=RUN_SIBLINGS)
+        check_output_path(out, "out", (".parquet",), directory=True, beside=RUN_SIBLINGS,
+                          overwrite=overwrite or resume)
     check_replaceable(out)  # the partial run in OUT.parts/: prepare_run, as for a local run
     return prepare_run(request, out, resume, DatasetStore)
 
 
 def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
                 progress: Progress | None = None, command: str | None = None,
-                threads: int | None = None, members: Members | None = None) -> Path:
+                threads: int | None = None, members: Members | None = None,
+                overwrite: bool = False) -> Path:
     """Run ``request`` on the cluster of ``client`` into the dataset directory ``out``.
 
     Partitions saved by an interrupted run are kept and, with ``resume=True``, not computed
@@ -192,7 +195,7 @@ def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
     from popsim.io.guard import OutputLock
     out = Path(out)
     if members is None:
-        members = prepare_dask_run(request, out, resume)
+        members = prepare_dask_run(request, out, resume, overwrite)
     # the workers warmed before anything is written: a cluster that cannot run leaves no trace
     with _warm_workers(client), OutputLock(out, command):
         store = DatasetStore(out, request.fingerprint(), resume)

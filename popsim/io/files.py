@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import os
@@ -17,6 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim._version import __version__
+from popsim.errors import RunFailed
 from popsim.io.guard import name_max
 
 
@@ -131,7 +133,7 @@ def _name_that_fits(path: Path) -> str:
 def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to, renamed into place when the block ends
     without an error (removed otherwise), so that a file under the final name is always
-    complete."""
+    complete. A full disk is said in one line (RunFailed), the file there before left whole."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{_name_that_fits(path)}.", suffix=TEMPORARY_SUFFIX,
@@ -141,6 +143,12 @@ def atomic_path(path: Path) -> Iterator[Path]:
     try:
         yield Path(tmp)
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        if err.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise RunFailed(f"cannot write {path}: the disk holding {path.parent.resolve()} is "
+                            f"full ({err.strerror}); nothing there was replaced") from None
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

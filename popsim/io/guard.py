@@ -70,14 +70,27 @@ def check_name_length(path: Path, field: str, folder: Path, beside: tuple[str, .
                          f"{len(os.fsencode(path.name))} bytes")
 
 
+OVERWRITE_OPTION = "--overwrite"
+
+
+def check_new_or_replaceable(path: Path, field: str, overwrite: bool) -> None:
+    """Refuse an existing result unless the caller said to replace it: popsim never replaces a
+    file silently (``overwrite`` is the command's --overwrite, the API's overwrite=True)."""
+    if not overwrite and (path.is_file() or (path.is_dir() and any(path.iterdir()))):
+        raise InputError(field, f"a new path, or given with {OVERWRITE_OPTION} to replace "
+                         "the result there", str(path))
+
+
 def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None = None,
-                      directory: bool = False, beside: tuple[str, ...] = (LOCK_SUFFIX,)) -> Path:
+                      directory: bool = False, beside: tuple[str, ...] = (LOCK_SUFFIX,),
+                      overwrite: bool = False) -> Path:
     """Refuse ``path`` now if writing it later would fail or destroy something: a name Arrow
     cannot be given or too long for the names written beside it, the wrong suffix, a
     directory where a file goes (or a file where a directory goes), a parent that is not a
     directory, a place this process may not write, an output another live popsim process is
-    writing (its lock). ``beside``: the suffixes of what is written beside it (NAME.lock;
-    RUN_SIBLINGS for a cohort run). Creates nothing."""
+    writing (its lock), an existing result without ``overwrite`` (check_new_or_replaceable).
+    ``beside``: the suffixes of what is written beside it (NAME.lock; RUN_SIBLINGS for a
+    cohort run). Creates nothing."""
     path = check_arrow_name(Path(path), field)
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise InputError(field, "a path ending in " + " or ".join(suffixes), str(path))
@@ -100,6 +113,7 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
     check_name_length(path, field, folder, beside)
     if not directory:
         check_unlocked(path)
+    check_new_or_replaceable(path, field, overwrite)
     return path
 
 
@@ -118,15 +132,17 @@ def check_not_an_input(path: Path, inputs, field: str = "out") -> Path:
 
 
 def check_parquet_target(path: Path, field: str = "out",
-                         beside: tuple[str, ...] = (LOCK_SUFFIX,)) -> Path:
+                         beside: tuple[str, ...] = (LOCK_SUFFIX,),
+                         overwrite: bool = False) -> Path:
     """A Parquet output: check_output_path, and an existing file must itself be Parquet (popsim
-    replaces its own results, never another kind of file)."""
-    check_output_path(path, field, (".parquet",), beside=beside)
+    replaces its own results, with ``overwrite``, never another kind of file)."""
+    check_output_path(path, field, (".parquet",), beside=beside, overwrite=True)
     if path.is_file() and path.stat().st_size > 0:
         with open(path, "rb") as handle:
             if handle.read(4) != PARQUET_MAGIC:
                 raise InputError(field, "a new path or an existing Parquet file (this file is "
                                  "not Parquet; move it away first)", str(path))
+    check_new_or_replaceable(path, field, overwrite)
     return path
 
 

@@ -67,13 +67,16 @@ MIN_WINDOW, MAX_WINDOW, MAX_POINTS = 10, 400, 300
 # --- files -------------------------------------------------------------------------------------
 
 def save(fig: Figure, out) -> Path:
-    """Write ``fig`` as PNG, SVG or PDF by the suffix of ``out`` (its folder made), close it,
-    and return the path."""
+    """Write ``fig`` as PNG, SVG or PDF by the suffix of ``out`` (its folder made) through a
+    temporary file renamed into place (a figure there before is replaced whole or not at
+    all), close it, and return the path."""
+    from popsim.io.files import atomic_path
+
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
         raise InputError("out", "a path ending in .png, .svg or .pdf", str(out))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=DPI, bbox_inches="tight")
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format=out.suffix.lower()[1:], dpi=DPI, bbox_inches="tight")
     plt.close(fig)  # a no-op for our figures; frees one a caller made with pyplot
     return out
 

@@ -400,12 +400,13 @@ def start_trial(request: TrialRequest, cohort: CohortRequest, plan: TrialPlan,
             advance(1)
 
 
-def prepare_trial(request: TrialRequest, out: Path, resume: bool) -> TrialPlan:
+def prepare_trial(request: TrialRequest, out: Path, resume: bool,
+                  overwrite: bool = False) -> TrialPlan:
     """Everything that can refuse a trial, before anything is created: the output path, its
     lock, an interrupted trial in OUT.parts/, the members' sizes and areas."""
     out = Path(out)
-    check_parquet_target(out, beside=RUN_SIBLINGS)
     check_not_an_input(out, (request.source.path,))
+    check_parquet_target(out, beside=RUN_SIBLINGS, overwrite=overwrite or resume)
     check_unlocked(out)
     ChunkStore.check(out, request.fingerprint(), resume)
     return plan_trial(request)
@@ -413,12 +414,13 @@ def prepare_trial(request: TrialRequest, out: Path, resume: bool) -> TrialPlan:
 
 def run_trial(request: TrialRequest, out: Path, resume: bool = False,
               progress: Progress | None = None, command: str | None = None,
-              plan: TrialPlan | None = None) -> Path:
+              plan: TrialPlan | None = None, overwrite: bool = False) -> Path:
     """Run every pair not yet saved, chunk by chunk, and write ``out`` (resumable as a
-    cohort is: popsim.virtual_cohort.run)."""
+    cohort is: popsim.virtual_cohort.run; an existing ``out`` replaced only with
+    ``overwrite``)."""
     out = Path(out)
     if plan is None:
-        plan = prepare_trial(request, out, resume)
+        plan = prepare_trial(request, out, resume, overwrite)
     cohort = request.source.cohort
     with OutputLock(out, command):
         store = ChunkStore(out, request.fingerprint(), resume)

@@ -20,13 +20,14 @@ def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:
 
 
 def prepare_run(request: CohortRequest, out: Path, resume: bool,
-                store: type[ChunkStore] = ChunkStore) -> Members:
-    """Everything that can refuse a run, before anything is created: the output path, its
-    lock, an interrupted run in ``OUT.parts/`` and the members' parameters (sampled here,
-    started later). Raises InputError; returns the sampled members."""
+                store: type[ChunkStore] = ChunkStore, overwrite: bool = False) -> Members:
+    """Everything that can refuse a run, before anything is created: the output path (an
+    existing result only with ``overwrite``), its lock, an interrupted run in ``OUT.parts/``
+    and the members' parameters (sampled here, started later). Raises InputError; returns
+    the sampled members."""
     out = Path(out)
     if store.layout == "file":
-        check_parquet_target(out, beside=RUN_SIBLINGS)
+        check_parquet_target(out, beside=RUN_SIBLINGS, overwrite=overwrite or resume)
     check_unlocked(out)
     store.check(out, request.fingerprint(), resume)
     return sample_members(request)
@@ -34,15 +35,16 @@ def prepare_run(request: CohortRequest, out: Path, resume: bool,
 
 def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
                    progress: Progress | None = None, command: str | None = None,
-                   members: Members | None = None) -> Path:
+                   members: Members | None = None, overwrite: bool = False) -> Path:
     """Sample the cohort, integrate the chunks not yet saved, and write ``out``.
 
     Every chunk is saved as it finishes; an interrupted run (Ctrl-C, a kill, a crash) keeps
-    them, and ``resume=True`` computes only the missing ones. ``members`` are those
-    prepare_run returned, if it was called first. Returns ``out``."""
+    them, and ``resume=True`` computes only the missing ones. An existing ``out`` is
+    replaced only with ``overwrite``. ``members`` are those prepare_run returned, if it was
+    called first. Returns ``out``."""
     out = Path(out)
     if members is None:
-        members = prepare_run(request, out, resume)
+        members = prepare_run(request, out, resume, overwrite=overwrite)
     with OutputLock(out, command):
         store = ChunkStore(out, request.fingerprint(), resume)
         bounds = chunk_bounds(request)
