@@ -172,7 +172,8 @@ def _default_output(source: Path, tail: str, field: str) -> Path:
     """The default output beside an input: its name's stem plus ``tail`` (a dataset directory
     given as "." or "run/" is named by its own name)."""
     from popsim.errors import InputError
-    source = Path(source)
+    from popsim.io.guard import check_name_lengths
+    source = check_name_lengths(Path(source), field)
     if not source.name:
         source = Path(os.path.abspath(source))
     if not source.name:

@@ -23,6 +23,7 @@ from popsim.io.files import (
     PARTS_STEM, REQUEST_KEY, atomic_path, encoded_metadata,
 )
 from popsim.io.chunks import MANIFEST, ChunkStore
+from popsim.io.guard import arrow_path
 
 COMMON_METADATA = "_common_metadata"
 METADATA = "_metadata"
@@ -35,7 +36,7 @@ def check_replaceable(out: Path) -> None:
     if not out.is_dir():
         return
     common = out / COMMON_METADATA
-    meta = pq.read_schema(common).metadata if common.is_file() else None
+    meta = pq.read_schema(arrow_path(common)).metadata if common.is_file() else None
     if not meta or REQUEST_KEY.encode() not in meta:
         raise InputError("out", "a new path, a file or an earlier popsim dataset (it is a "
                          "directory popsim did not write)", str(out))
@@ -58,10 +59,10 @@ class DatasetStore(ChunkStore):
     def finish(self, n_parts: int, metadata: dict[str, str]) -> None:
         """The dataset's metadata files, then the directory renamed to OUT."""
         parts = [self.path(i) for i in range(n_parts)]
-        schema = pq.read_schema(parts[0]).with_metadata(encoded_metadata(metadata))
+        schema = pq.read_schema(arrow_path(parts[0])).with_metadata(encoded_metadata(metadata))
         footers = []
         for part in parts:
-            footer = pq.read_metadata(part)
+            footer = pq.read_metadata(arrow_path(part))
             footer.set_file_path(part.name)  # relative to _metadata, so the dataset can move
             footers.append(footer)
         pq.write_metadata(schema, self.dir / COMMON_METADATA)

@@ -23,7 +23,7 @@ from popsim.errors import InputError, PopsimWarning
 from popsim.io.files import (
     atomic_path, encoded_metadata, numbered_name, numbered_pattern, write_table_atomically,
 )
-from popsim.io.guard import PARTS_SUFFIX
+from popsim.io.guard import PARTS_SUFFIX, arrow_path
 
 MANIFEST = "manifest.json"
 
@@ -130,7 +130,7 @@ class ChunkStore:
             if not path.exists():
                 continue
             try:
-                whole = pq.read_metadata(path).num_rows == hi - lo
+                whole = pq.read_metadata(arrow_path(path)).num_rows == hi - lo
             except (OSError, pa.ArrowInvalid):
                 whole = False
             if whole:
@@ -149,10 +149,10 @@ class ChunkStore:
 
     def finish(self, n_chunks: int, metadata: dict[str, str]) -> None:
         """All chunks as the row groups of the final file, renamed into place."""
-        first = pq.read_table(self.path(0))
+        first = pq.read_table(arrow_path(self.path(0)))
         schema = first.schema.with_metadata(encoded_metadata(metadata))
         with atomic_path(self.out) as tmp, pq.ParquetWriter(tmp, schema) as writer:
             for i in range(n_chunks):
-                table = first if i == 0 else pq.read_table(self.path(i))
+                table = first if i == 0 else pq.read_table(arrow_path(self.path(i)))
                 writer.write_table(table.cast(schema), row_group_size=max(table.num_rows, 1))
         shutil.rmtree(self.dir)

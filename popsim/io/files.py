@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 
 from popsim._version import __version__
 from popsim.errors import RunFailed
-from popsim.io.guard import name_max
+from popsim.io.guard import arrow_path, name_max
 
 
 # A popsim file's schema metadata: every key under this prefix, JSON where not text.
@@ -137,7 +137,7 @@ def atomic_path(path: Path) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{_name_that_fits(path)}.", suffix=TEMPORARY_SUFFIX,
-                               dir=path.parent)
+                               dir=arrow_path(path.parent))
     os.close(fd)
     os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp's 0600 would outlive the rename
     try:

@@ -50,6 +50,25 @@ def check_arrow_name(path: Path, field: str) -> Path:
     return path
 
 
+def arrow_path(path: Path) -> str:
+    """``path`` as popsim hands it to Arrow: absolute, so that a name with a colon in it
+    (``run-12:30.parquet``) is a file's name, not a URI with a scheme."""
+    return os.path.abspath(path)
+
+
+def check_name_lengths(path: Path, field: str) -> Path:
+    """Refuse a path with a name longer than its file system takes, which every file call on
+    it would fail with (ENAMETOOLONG)."""
+    folder = nearest_existing(Path(path).parent) if Path(path).parent != Path(path) else \
+        Path(path)
+    limit = name_max(folder if folder.is_dir() else folder.parent)
+    longest = max((len(os.fsencode(part)) for part in Path(path).parts), default=0)
+    if longest > limit:
+        raise InputError(field, f"a path whose names are at most {limit} bytes (this file "
+                         "system's limit)", f"a name of {longest} bytes")
+    return Path(path)
+
+
 def name_max(folder: Path) -> int:
     """The longest file name in bytes that the file system of ``folder`` takes."""
     try:
@@ -91,7 +110,7 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
     writing (its lock), an existing result without ``overwrite`` (check_new_or_replaceable).
     ``beside``: the suffixes of what is written beside it (NAME.lock; RUN_SIBLINGS for a
     cohort run). Creates nothing."""
-    path = check_arrow_name(Path(path), field)
+    path = check_name_lengths(check_arrow_name(Path(path), field), field)
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise InputError(field, "a path ending in " + " or ".join(suffixes), str(path))
     if path.exists():
@@ -120,11 +139,15 @@ def check_output_path(path: Path, field: str, suffixes: tuple[str, ...] | None =
 def check_not_an_input(path: Path, inputs, field: str = "out") -> Path:
     """Refuse an output that is one of the command's inputs: writing it would replace what
     the command is reading (a cohort by its own summary, say)."""
+    check_name_lengths(path, field)
     target = Path(os.path.abspath(path))
     for source in inputs:
         source = Path(os.path.abspath(source))
-        same = (os.path.samefile(source, target) if source.exists() and target.exists()
-                else source == target)
+        try:
+            same = (os.path.samefile(source, target) if source.exists() and target.exists()
+                    else source == target)
+        except OSError:  # an input no file call takes: reading it refuses it, by its name
+            same = False
         if same:
             raise InputError(field, "a file other than the command's input (writing it would "
                              "replace what it reads)", str(path))
@@ -171,9 +194,19 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _is_stale(holder: dict) -> bool:
-    """A lock of a process that no longer runs on this host."""
+UNREADABLE_LOCK_AGE_S = 60.0  # a writer fills its lock within microseconds of creating it
+
+
+def _is_stale(holder: dict, lock: Path | None = None) -> bool:
+    """A lock of a process that no longer runs on this host, or one that names no process
+    (empty or unreadable: its writer failed between creating and filling it, on a full disk
+    say) and is older than UNREADABLE_LOCK_AGE_S."""
     pid = holder.get("pid")
+    if not isinstance(pid, int) and lock is not None:
+        try:
+            return time.time() - lock.stat().st_mtime > UNREADABLE_LOCK_AGE_S
+        except OSError:
+            return False
     return holder.get("host") == socket.gethostname() and isinstance(pid, int) \
         and pid != os.getpid() and not _alive(pid)
 
@@ -189,7 +222,7 @@ def check_unlocked(out: Path) -> None:
     """Refuse now if another live process holds ``out``'s lock."""
     lock = lock_path(out)
     holder = _holder(lock)
-    if holder is not None and not _is_stale(holder):
+    if holder is not None and not _is_stale(holder, lock):
         raise _refusal(Path(out), lock, holder)
 
 
@@ -219,14 +252,20 @@ class OutputLock:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
             except FileExistsError:
                 holder = _holder(self.path) or {}
-                if not _is_stale(holder):
+                if not _is_stale(holder, self.path):
                     raise _refusal(self.out, self.path, holder) from None
-                warnings.warn(f"took over the stale lock {self.path} of pid {holder['pid']}, "
-                              "which no longer runs", PopsimWarning, stacklevel=2)
+                whose = f"of pid {holder['pid']}, which no longer runs" if "pid" in holder \
+                    else "that names no writer"
+                warnings.warn(f"took over the stale lock {self.path} {whose}", PopsimWarning,
+                              stacklevel=2)
                 self.path.unlink(missing_ok=True)
                 continue
-            with os.fdopen(fd, "w") as handle:
-                handle.write(record)
+            try:
+                with os.fdopen(fd, "w") as handle:
+                    handle.write(record)
+            except OSError:  # a full disk: no empty lock left to block later runs
+                self.path.unlink(missing_ok=True)
+                raise
             self._held = True
             return self
         raise _refusal(self.out, self.path, _holder(self.path) or {})

@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 from popsim.io.columns import categorical_columns, column_units
 from popsim.errors import InputError, PopsimWarning
 from popsim.io.files import METADATA_PREFIX, PARTS_PATTERN
-from popsim.io.guard import check_arrow_name
+from popsim.io.guard import arrow_path, check_arrow_name, check_name_lengths
 
 JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
 
@@ -23,7 +23,7 @@ JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
 def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
     """The Arrow table of a popsim file or dataset directory; an InputError naming ``field``
     for a missing or unreadable one."""
-    path = check_arrow_name(Path(path), field)
+    path = check_name_lengths(check_arrow_name(Path(path), field), field)
     if not path.exists():
         raise InputError(field, "an existing popsim results file", str(path))
     try:
@@ -31,8 +31,8 @@ def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
             parts = sorted(path.glob(PARTS_PATTERN))
             if not parts:
                 raise InputError(field, "a popsim results file or dataset directory", str(path))
-            return pa.concat_tables([pq.read_table(part) for part in parts])
-        return pq.read_table(path)
+            return pa.concat_tables([pq.read_table(arrow_path(part)) for part in parts])
+        return pq.read_table(arrow_path(path))
     except (OSError, pa.ArrowInvalid) as err:
         reason = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise InputError(field, f"a readable Parquet file of popsim results ({reason})",

@@ -15,6 +15,7 @@ from popsim.errors import InputError
 from popsim.model.cases import VALVE_MODELS
 from popsim.io.columns import NOT_RUN, NOT_SIZED, initial_state_column
 from popsim.io.files import PARTS_PATTERN, REQUEST_KEY
+from popsim.io.guard import arrow_path, check_name_lengths
 from popsim.model.parameters import PARAMETER_NAMES, check_vector
 from popsim.patient.simulate import SimulationResult
 from popsim.model.tables import STATES
@@ -37,11 +38,12 @@ def read_member(reference: str) -> tuple[dict, dict]:
         index = int(row)
     except ValueError:
         raise InputError("member", "FILE.parquet:ROW with ROW an integer", reference) from None
+    check_name_lengths(Path(path), "member")
     files = sorted(Path(path).glob(PARTS_PATTERN)) if Path(path).is_dir() else [Path(path)]
     if not files:
         raise InputError("member", "a popsim cohort file or dataset directory", path)
     try:
-        parts = [pq.ParquetFile(file) for file in files]
+        parts = [pq.ParquetFile(arrow_path(file)) for file in files]
     except (OSError, pa.ArrowInvalid) as err:
         raise InputError("member", "a readable popsim cohort file", f"{path}: {err}") from None
     n_rows = sum(part.metadata.num_rows for part in parts)

@@ -15,13 +15,6 @@ import popsim
 from popsim.errors import InputError, RunFailed
 
 
-@pytest.fixture(scope="module")
-def small_cohort(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("small")
-    popsim.cohort(n=8, grade="severe", seed=3, out=folder / "c.parquet")
-    return folder / "c.parquet"
-
-
 def existing_result(path):
     """A file where the command would write: popsim's own kind (Parquet, or text)."""
     if path.suffix == ".parquet":
