@@ -8,6 +8,7 @@ import inspect
 import json
 import math
 import os
+import re
 import signal
 import sys
 import traceback
@@ -1290,6 +1291,23 @@ def _matplotlib_config_quietly() -> None:
     atexit.register(shutil.rmtree, os.environ["MPLCONFIGDIR"], ignore_errors=True)
 
 
+CHOICE_ERROR = re.compile(r"Invalid value for '([^']+)': (?:Value error, )?'(.*?)' is not "
+                          r"one of (.*?)\.?$")
+
+
+def _choice_message(err) -> str | None:
+    """A bad choice (--grade sever) in popsim's words, with the nearest choice; None for
+    other usage errors."""
+    from popsim.errors import did_you_mean
+    found = CHOICE_ERROR.match(err.format_message().strip())
+    if found is None:
+        return None
+    option, given, listed = found.groups()
+    names = re.findall(r"'([^']*)'", listed)
+    return (f"{option} must be one of {', '.join(names)} (got {given!r}"
+            f"{did_you_mean(given, names)})")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: bad input ends in one line and exit code 2, a run that cannot give
     its result in one line and exit code 1, Ctrl-C in exit code 130; --debug (or POPSIM_DEBUG=1)
@@ -1316,7 +1334,7 @@ def main(argv: list[str] | None = None) -> None:
         if type(err).__name__ in NO_ARGS_IS_HELP:
             command.main(args=["--help"], prog_name="popsim", standalone_mode=False)
             sys.exit(0)
-        _fail(err.format_message().replace("\n", " "))
+        _fail(_choice_message(err) or err.format_message().replace("\n", " "))
     except (typer.Abort, KeyboardInterrupt):
         _fail_interrupted()
     except RunFailed as err:

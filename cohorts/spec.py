@@ -270,6 +270,40 @@ def _section(data: dict, section: str, table: dict) -> tuple[ParameterDistributi
     return dists
 
 
+TEXT_FILE_LIMIT = 4 * 2 ** 20  # bytes: a definition, targets, patient or catalogue file is a few KB
+
+
+def read_text_file(path: Path, field: str, allowed: str) -> str:
+    """The UTF-8 text of a regular file of at most TEXT_FILE_LIMIT bytes; an InputError
+    naming ``field`` otherwise (a device such as /dev/zero, a pipe, a directory or a large
+    file is refused before it is read: reading it could fill the memory)."""
+    try:
+        size = path.stat().st_size
+        if not path.is_file():
+            raise InputError(field, f"{allowed} (it is not a regular file)", str(path))
+        if size > TEXT_FILE_LIMIT:
+            raise InputError(field, f"{allowed} of at most {TEXT_FILE_LIMIT // 2 ** 20} MiB "
+                             f"(it has {size:,} bytes)", str(path))
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else \
+            "not UTF-8 text" if isinstance(err, UnicodeDecodeError) else type(err).__name__
+        raise InputError(field, f"{allowed} ({reason})", str(path)) from None
+
+
+def shipped_name(path: str | Path, shipped: dict[str, Path]) -> Path | None:
+    """The shipped file that ``path`` names, where no file of that name is here: its name
+    (``wide_adult_aortic_stenosis``) or its file name (``wide_adult_aortic_stenosis.toml``)."""
+    path = Path(path)
+    if path.exists():
+        return None
+    if str(path) in shipped:
+        return shipped[str(path)]
+    if path.parent == Path(".") and path.suffix == ".toml" and path.stem in shipped:
+        return shipped[path.stem]
+    return None
+
+
 def shipped_specs() -> dict[str, Path]:
     """The definitions popsim ships, by name (the file's stem)."""
     return {p.stem: p for p in sorted(DEFAULT_SPEC.parent.glob("*.toml"))}
@@ -279,14 +313,7 @@ def load_spec(path: str | Path | None = None) -> CohortSpec:
     """Read a definition file, or a shipped one by name (shipped_specs; the default adult
     aortic-stenosis cohort when None)."""
     path = Path(path) if path is not None else DEFAULT_SPEC
-    if not path.exists() and str(path) in shipped_specs():
-        path = shipped_specs()[str(path)]
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) and err.strerror else \
-            "not UTF-8 text" if isinstance(err, UnicodeDecodeError) else type(err).__name__
-        raise InputError("spec", f"a readable TOML file ({reason}), or a shipped "
-                         "definition's name (" + ", ".join(shipped_specs()) + ")",
-                         str(path)) from None
+    path = shipped_name(path, shipped_specs()) or path
+    text = read_text_file(path, "spec", "a readable TOML file, or a shipped definition's name "
+                          "(" + ", ".join(shipped_specs()) + ")")
     return parse_spec(text, str(path))

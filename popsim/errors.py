@@ -12,6 +12,21 @@ class InputError(ValueError):
         super().__init__(f"{field} must be {allowed}{got_text}")
 
 
+def did_you_mean(given: str, names, describe=None) -> str:
+    """"; did you mean NAME?" for the nearest of ``names`` to ``given`` (difflib, in any
+    case), with
+    ``describe(NAME)`` after it where given; empty where none is near."""
+    import difflib
+
+    names = list(names)
+    by_case = {name.lower(): name for name in names}
+    near = difflib.get_close_matches(str(given).lower(), list(by_case), n=1, cutoff=0.5)
+    if not near:
+        return ""
+    name = by_case[near[0]]
+    return f"; did you mean {name}{describe(name) if describe else ''}?"
+
+
 class RunFailed(RuntimeError):
     """A valid request whose run cannot give its result, for a reason worth one line (the
     command line exits with 1)."""

@@ -7,14 +7,13 @@ import math
 import tomllib
 from pathlib import Path
 
+from popsim.cohorts.spec import read_text_file
 from popsim.errors import InputError
 
 
 def read_text(path, field: str, allowed: str = "a readable TOML file") -> str:
-    try:
-        return Path(path).read_text()
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(field, allowed, f"{path}: {error.__class__.__name__}") from None
+    """A regular text file's text (cohorts/spec.py, read_text_file)."""
+    return read_text_file(Path(path), field, allowed)
 
 
 def parse_toml(text: str, field: str) -> dict:

@@ -41,6 +41,7 @@ import numpy as np
 import popsim.cohorts
 from popsim.cohorts.grades import GRADES
 from popsim.cohorts.sexes import SEXES
+from popsim.cohorts.spec import shipped_name
 from popsim.calibration.fields import known_keys, known_tables, number, parse_toml, read_text
 from popsim.calibration.fields import text as text_field
 from popsim.calibration.observables import MIN_RELATIVE_SD, observable
@@ -280,7 +281,6 @@ MAX_POPULATION = 10 ** 9
 def load_targets(path: str | Path | None = None) -> TargetSet:
     """A targets file by path, or a shipped one by name (default DEFAULT_TARGETS)."""
     shipped = shipped_targets()
-    if path is None or str(path) in shipped:
-        path = shipped[DEFAULT_TARGETS if path is None else str(path)]
+    path = shipped[DEFAULT_TARGETS] if path is None else shipped_name(path, shipped) or path
     return parse_targets(read_text(path, "targets", "a readable TOML file or one of " +
                                    ", ".join(shipped)))

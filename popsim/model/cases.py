@@ -9,7 +9,9 @@ import math
 import numpy as np
 
 from popsim.errors import InputError
-from popsim.model.parameters import PARAMETER_INDEX, PARAMETERS, check_vector, default_vector
+from popsim.model.parameters import (
+    PARAMETER_INDEX, PARAMETERS, check_vector, default_vector, unknown_parameter,
+)
 from popsim.model.valve_models import VALVE_MODEL_TABLE, valve_model_code  # noqa: F401
 
 # The kernels' code of each valve model, by name.
@@ -122,8 +124,7 @@ def patient_vector(case: int = 1, area_cm2: float | None = None,
     set_case_opening(vector, case)
     for name, value in (overrides or {}).items():
         if name not in PARAMETERS:
-            raise InputError("set", "NAME=VALUE with NAME a parameter of "
-                             "popsim.model.parameters.PARAMETER_TABLE", name)
+            raise unknown_parameter(name)
         if name in OPENING_PARAMETERS:
             raise InputError("set", "a parameter other than " + " and ".join(
                 OPENING_PARAMETERS) + ": the aortic opening comes from --case or --area", name)

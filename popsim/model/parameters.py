@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from popsim.errors import InputError
+from popsim.errors import InputError, did_you_mean
 from popsim.model.tables import VALVES
 
 PAPER = "Laubscher, Liebenberg & Herbst 2022, Med. Eng. Phys. 106:103838"
@@ -135,6 +135,14 @@ PARAMETER_TABLE: tuple[Parameter, ...] = tuple([
 PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in PARAMETER_TABLE)
 PARAMETER_INDEX: dict[str, int] = {name: i for i, name in enumerate(PARAMETER_NAMES)}
 PARAMETERS: dict[str, Parameter] = {p.name: p for p in PARAMETER_TABLE}
+
+
+def unknown_parameter(name: str, field: str = "set") -> InputError:
+    """The refusal of a --set NAME that is no parameter, with the nearest one and its unit."""
+    hint = did_you_mean(name, PARAMETERS, lambda near: f" (in {PARAMETERS[near].unit})"
+                        if PARAMETERS[near].unit not in ("", "-") else "")
+    return InputError(field, "NAME=VALUE with NAME a parameter (popsim parameters lists "
+                      f"them{hint})", name)
 
 # Named parameter sets: overrides of the defaults above.
 PARAMETER_SETS: dict[str, dict[str, float]] = {

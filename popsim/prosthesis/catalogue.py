@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import popsim.cohorts
+from popsim.cohorts.spec import read_text_file
 from popsim.errors import InputError
 from popsim.model.clinical import PROSTHESIS_KINDS as KINDS
 
@@ -178,8 +179,5 @@ def load_catalogue(reference: str | Path, field: str = "prosthesis") -> Prosthes
         if path.suffix != ".toml" or not path.is_file():
             raise InputError(field, "a shipped family (" + ", ".join(shipped)
                              + ") or a readable catalogue .toml file", str(reference))
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(field, f"a readable catalogue file ({err})", str(path)) from None
+    text = read_text_file(path, field, "a readable catalogue file")
     return parse_catalogue(text, path.stem, f"catalogue {path.name}")

@@ -38,7 +38,7 @@ from popsim.model.matrix import (
 )
 from popsim.model.valve_models import valve_model_code
 from popsim.model.parameters import (
-    PARAMETER_INDEX, PARAMETERS, default_vector,
+    PARAMETER_INDEX, PARAMETERS, default_vector, unknown_parameter,
 )
 from popsim.model.defaults import (  # noqa: F401 (the cohort's defaults, used from here)
     CHUNK_SIZE, COHORT_ATOL, COHORT_RTOL, CUDA_CHUNK_SIZE, MAX_BEATS, MIN_BEATS,
@@ -111,8 +111,7 @@ class CohortRequest:
             raise InputError("seed", "an integer in [0, 2^63)", self.seed)
         for name, value in self.sets.items():
             if name not in PARAMETERS:
-                raise InputError("set", "NAME=VALUE with NAME a parameter (popsim parameters "
-                                 "lists them)", name)
+                raise unknown_parameter(name)
             if name in OPENING_PARAMETERS:
                 raise InputError("set", "a parameter other than " + " and ".join(
                     OPENING_PARAMETERS) + ": the aortic opening comes from --grade, --case "
