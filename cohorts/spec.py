@@ -312,6 +312,9 @@ def shipped_specs() -> dict[str, Path]:
 def load_spec(path: str | Path | None = None) -> CohortSpec:
     """Read a definition file, or a shipped one by name (shipped_specs; the default adult
     aortic-stenosis cohort when None)."""
+    if path is not None and not isinstance(path, (str, Path)):
+        raise InputError("spec", "a definition file's path or a shipped definition's name",
+                         type(path).__name__)
     path = Path(path) if path is not None else DEFAULT_SPEC
     path = shipped_name(path, shipped_specs()) or path
     text = read_text_file(path, "spec", "a readable TOML file, or a shipped definition's name "

@@ -126,7 +126,9 @@ def _run(run: RunRequest, progress: bool) -> pd.DataFrame:
 
 def _rows_of(write, out, resume: bool, name: str) -> pd.DataFrame:
     """The rows ``write(path, resume)`` writes: to ``out`` where given (kept), else to a
-    temporary file ``name``."""
+    temporary file ``name`` (where no run can be resumed)."""
+    if resume and out is None:
+        raise InputError("resume", "given with out: a resumed run continues its own file")
     if out is not None:
         write(Path(out), resume)
         return read(out)

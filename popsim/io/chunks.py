@@ -21,7 +21,8 @@ import pyarrow.parquet as pq
 
 from popsim.errors import InputError, PopsimWarning
 from popsim.io.files import (
-    atomic_path, encoded_metadata, numbered_name, numbered_pattern, write_table_atomically,
+    atomic_path, encoded_metadata, load_json, numbered_name, numbered_pattern,
+    write_table_atomically,
 )
 from popsim.io.guard import PARTS_SUFFIX, arrow_path
 
@@ -92,7 +93,7 @@ class ChunkStore:
         saved = cls.saved_parts(out)
         manifest = folder / MANIFEST
         try:
-            recorded = json.loads(manifest.read_text())
+            recorded = load_json(manifest.read_text())
             if not isinstance(recorded, dict):
                 raise ValueError("not a JSON object")
         except FileNotFoundError:

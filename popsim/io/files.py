@@ -108,6 +108,21 @@ def git_commit() -> str:
         return ""
 
 
+JSON_METADATA_LIMIT = 2 ** 20  # bytes: popsim's own metadata and manifests are a few KB
+
+
+def load_json(text: str | bytes):
+    """JSON popsim wrote (metadata, manifests), read with a size and depth limit: a ValueError
+    for a crafted entry (larger than JSON_METADATA_LIMIT, or nested too deeply for Python),
+    which each caller already reads as a damaged one."""
+    if len(text) > JSON_METADATA_LIMIT:
+        raise ValueError(f"larger than {JSON_METADATA_LIMIT:,} bytes")
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
 def current_umask() -> int:
     """The process's umask (read by setting it and setting it back)."""
     mask = os.umask(0o022)

@@ -180,7 +180,7 @@ def _holder(lock: Path) -> dict | None:
         return holder if isinstance(holder, dict) else {}
     except FileNotFoundError:
         return None
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # not a lock popsim wrote
         return {}
 
 

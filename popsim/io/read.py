@@ -4,7 +4,6 @@ order, units and the file's popsim metadata in ``frame.attrs``."""
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
@@ -14,16 +13,23 @@ import pyarrow.parquet as pq
 
 from popsim.io.columns import categorical_columns, column_units
 from popsim.errors import InputError, PopsimWarning
-from popsim.io.files import METADATA_PREFIX, PARTS_PATTERN
+from popsim.io.files import METADATA_PREFIX, PARTS_PATTERN, load_json
 from popsim.io.guard import arrow_path, check_arrow_name, check_name_lengths
 
 JSON_METADATA = ("units", "request")  # metadata entries that hold JSON
 
 
+def results_path(path, field: str) -> Path:
+    """``path`` as a Path; an InputError for what is not a path (None, a number)."""
+    if not isinstance(path, (str, Path)):
+        raise InputError(field, "the path of a popsim results file", type(path).__name__)
+    return Path(path)
+
+
 def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
     """The Arrow table of a popsim file or dataset directory; an InputError naming ``field``
     for a missing or unreadable one."""
-    path = check_name_lengths(check_arrow_name(Path(path), field), field)
+    path = check_name_lengths(check_arrow_name(results_path(path, field), field), field)
     if not path.exists():
         raise InputError(field, "an existing popsim results file", str(path))
     try:
@@ -62,7 +68,7 @@ def metadata(table: pa.Table) -> dict:
             continue
         if name in JSON_METADATA:
             try:
-                out[name] = json.loads(text)
+                out[name] = load_json(text)
                 continue
             except ValueError:
                 pass
@@ -91,7 +97,7 @@ def read(path: str | Path, field: str = "RESULTS") -> pd.DataFrame:
     categories (also in files written before they were stored so), ``frame.attrs["units"]``
     (column -> unit) and ``frame.attrs["popsim"]`` (seed, request, provenance, ...). A CSV
     file (popsim export, analyze, sensitivity) reads too, its units from popsim's tables."""
-    if Path(path).suffix.lower() == ".csv" and Path(path).is_file():
+    if results_path(path, field).suffix.lower() == ".csv" and Path(path).is_file():
         import pyarrow.csv as pa_csv
         try:
             table = pa_csv.read_csv(path)

@@ -188,9 +188,24 @@ def default_vector(parameter_set: str = "default") -> np.ndarray:
     return vector
 
 
+def parameter_vector(values, field: str = "parameters") -> np.ndarray:
+    """``values`` as a checked parameter vector (check_vector): the one check of a vector
+    given whole, by the API (popsim.simulate(parameters=...)) as by --member's row."""
+    try:
+        vector = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(field, f"a vector of the {len(PARAMETER_TABLE)} model parameters in "
+                         "PARAMETER_TABLE's order", type(values).__name__) from None
+    if vector.shape != (len(PARAMETER_TABLE),):
+        raise InputError(field, f"a vector of the {len(PARAMETER_TABLE)} model parameters in "
+                         "PARAMETER_TABLE's order", f"shape {vector.shape}")
+    check_vector(vector)
+    return vector
+
+
 def check_vector(vector: np.ndarray) -> None:
-    """Raise InputError naming the first parameter outside its allowed range, or a violated
-    relation between parameters."""
+    """Raise InputError naming the first parameter outside its allowed range (NaN is in none),
+    or a violated relation between parameters."""
     for param, value in zip(PARAMETER_TABLE, vector):
         param.check(float(value))
     for relation in RELATIONS:

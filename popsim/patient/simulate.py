@@ -21,7 +21,7 @@ from popsim.patient.echo import member_echo
 from popsim.errors import InputError
 from popsim.io.files import popsim_metadata, with_metadata, write_table_atomically
 from popsim.model.cases import patient_vector, valve_model_code
-from popsim.model.parameters import PARAMETER_INDEX
+from popsim.model.parameters import PARAMETER_INDEX, parameter_vector
 from popsim.model.tables import COUNTER_NAMES, RHS_OUTPUT_NAMES, SUMMARY_NAMES, VALVES
 
 PAPER_RTOL = 1e-4         # the paper's protocol: its tolerances and 10 beats from its start
@@ -123,7 +123,7 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
     if parameters is None:
         vector = patient_vector(case, area_cm2, parameter_set, overrides)
     else:
-        vector = np.asarray(parameters, dtype=np.float64)
+        vector = parameter_vector(parameters)
     if waveform:
         out = run_member_with_waveform(vector, code, settings, beats_max, steady_tol=tol,
                                        beats_min=beats_min)

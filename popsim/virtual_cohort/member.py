@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +13,9 @@ from popsim.solver import BEATS_LIMIT, SolverSettings, run_member_with_waveform
 from popsim.errors import InputError
 from popsim.model.cases import VALVE_MODELS
 from popsim.io.columns import NOT_RUN, NOT_SIZED, initial_state_column
-from popsim.io.files import PARTS_PATTERN, REQUEST_KEY
+from popsim.io.files import PARTS_PATTERN, REQUEST_KEY, load_json
 from popsim.io.guard import arrow_path, check_name_lengths
-from popsim.model.parameters import PARAMETER_NAMES, check_vector
+from popsim.model.parameters import PARAMETER_NAMES, parameter_vector
 from popsim.patient.simulate import SimulationResult
 from popsim.model.tables import STATES
 
@@ -53,7 +52,7 @@ def read_member(reference: str) -> tuple[dict, dict]:
     if REQUEST_KEY.encode() not in meta:
         raise InputError("member", "a popsim cohort file (no popsim.request metadata)", path)
     try:
-        fingerprint = json.loads(meta[REQUEST_KEY.encode()])["fingerprint"]
+        fingerprint = load_json(meta[REQUEST_KEY.encode()])["fingerprint"]
     except (ValueError, KeyError, TypeError):
         raise InputError("member", "a popsim cohort file (its popsim.request metadata is "
                          "damaged)", path) from None
@@ -81,13 +80,11 @@ def member_inputs(row: dict, fingerprint: dict, reference: str):
         raise InputError("member", "a row whose valve_model is one of " + ", ".join(
             VALVE_MODELS), row["valve_model"])
     try:
-        vector = np.array([row[name] for name in PARAMETER_NAMES], dtype=np.float64)
         start = np.array([row[name] for name in starts], dtype=np.float64)
     except (TypeError, ValueError):
-        raise InputError("member", "a row whose parameters and start are numbers",
-                         reference) from None
+        raise InputError("member", "a row whose start is numbers", reference) from None
     try:
-        check_vector(vector)
+        vector = parameter_vector([row[name] for name in PARAMETER_NAMES])
         settings = SolverSettings(**fingerprint["settings"])
         beats_max = int(fingerprint["max_beats"])
         beats_min = int(fingerprint["min_beats"])

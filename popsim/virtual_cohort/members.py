@@ -558,10 +558,11 @@ def progress_batch() -> int:
 
 
 def set_threads(threads: int | None) -> int:
+    """Numba's threads for this thread's kernels (None: as they are); returns the count."""
     limit = numba.config.NUMBA_NUM_THREADS
     if threads is None:
         return numba.get_num_threads()
-    if not (1 <= threads <= limit):
+    if not (_is_integer(threads) and 1 <= threads <= limit):
         raise InputError("threads", f"an integer in [1, {limit}]", threads)
     numba.set_num_threads(threads)
     return threads
