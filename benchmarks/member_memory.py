@@ -1,12 +1,15 @@
 """Memory a cohort's members hold while it runs: peak resident memory of sampling and starting
-N members (paper start, so no kernel runs), per member. Sets
-popsim.virtual_cohort.members.MEMBER_BYTES.
+N members per grade, per member. Sets popsim.virtual_cohort.members.MEMBER_BYTES.
 
-    python benchmarks/member_memory.py [N]
+    python benchmarks/member_memory.py [N] [--grade all] [--start paper]
+
+With the paper's start no kernel runs; the fitted start (the default of a cohort) runs the
+pilots and predicts every member's start from a quadratic design matrix of the parameters that
+vary, the largest temporary per member.
 """
 
+import argparse
 import resource
-import sys
 
 from popsim.virtual_cohort.members import MEMBER_BYTES, CohortRequest, build_members
 
@@ -16,13 +19,19 @@ def peak_bytes() -> int:
 
 
 def main() -> None:
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 100_000
-    request = CohortRequest(n=n, grade="all", start="paper")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("n", type=int, nargs="?", default=100_000)
+    parser.add_argument("--grade", default="all")
+    parser.add_argument("--start", default="paper")
+    args = parser.parse_args()
+    n = args.n
+    request = CohortRequest(n=n, grade=args.grade, start=args.start)
     before = peak_bytes()
     members = build_members(request)
     used = peak_bytes() - before
     per_member = used / request.size
-    print(f"python benchmarks/member_memory.py {n}: {request.size:,} members, peak resident "
+    print(f"python benchmarks/member_memory.py {n} --grade {args.grade} --start {args.start}: "
+          f"{request.size:,} members, peak resident "
           f"memory +{used / 2**20:.0f} MiB, {per_member:.0f} bytes per member "
           f"(MEMBER_BYTES = {MEMBER_BYTES}: {MEMBER_BYTES / per_member:.1f}x that)")
     del members

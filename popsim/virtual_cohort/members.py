@@ -47,9 +47,9 @@ from popsim.model.defaults import (  # noqa: F401 (the cohort's defaults, used f
 from popsim.progress import Progress
 
 AREAS_LIMIT = 10_000  # opening areas of one sweep
-# Memory a member holds while a cohort runs (parameters, start, identity, body size, the
-# sampling's temporaries), with room to spare: benchmarks/results/member_memory.md.
-MEMBER_BYTES = 2048
+# Memory a member holds at the peak of a cohort's run (parameters, start, identity, body size,
+# the fitted start's design matrix), with a quarter to spare: benchmarks/results/member_memory.md.
+MEMBER_BYTES = 6144
 NOMINAL_BEATS = 40   # beats for the nominal patient's limit cycle (the start of every member)
 PILOTS_PER_GROUP = 256     # members of a group whose limit cycles the fitted start learns from
 MIN_PILOTS = 16            # below this (groups under 4 x 16 members) the fitted start falls back

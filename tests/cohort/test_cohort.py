@@ -20,7 +20,7 @@ from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spe
 from popsim.kernels import layout as L
 from popsim.virtual_cohort.members import (
     MIN_PILOTS, QUADRATIC_MIN_PILOTS, CohortRequest, build_members, circulating_volume,
-    design_matrix, pilot_count, run_chunk, start_volume,
+    design_matrix, pilot_count, run_chunk, sample_members, start_volume,
 )
 from popsim.solver import run_cohort
 from popsim.errors import InputError
@@ -439,3 +439,18 @@ def test_compiling_the_kernels_is_said_once_with_its_time(monkeypatch):
     said.clear()
     assert compile_kernels(SolverSettings(), said.append) == 0.0
     assert said == []
+
+
+def test_the_memory_check_covers_the_fitted_starts_peak():
+    """The fitted start's per-member temporaries (a row of the quadratic design matrix, the
+    features, the predicted and conformed states, beside the parameters) fit in MEMBER_BYTES
+    with room to spare (issue 37, D19: 2,048 bytes admitted cohorts that needed 4,451)."""
+    from popsim.kernels import layout
+    from popsim.virtual_cohort.members import MEMBER_BYTES
+
+    members = sample_members(CohortRequest(n=64, grade="severe", seed=0))
+    params = members.params
+    varying = int((params.std(axis=1) > 1e-12 * np.abs(params).mean(axis=1)).sum())
+    columns = 1 + varying + varying * (varying + 1) // 2
+    doubles = columns + varying + 2 * layout.N_STATES + layout.N_PARAMS
+    assert MEMBER_BYTES >= 1.2 * 8 * doubles, (varying, columns)
