@@ -95,9 +95,17 @@ def correlation_matrix(names: tuple[str, ...], pairs) -> np.ndarray:
     return matrix
 
 
+# A correlation matrix whose smallest eigenvalue is below this makes a parameter (almost) a
+# linear function of others: its draws are, and a posterior's chain in that direction cannot
+# move; rounding alone leaves eigenvalues of 1e-16, which Cholesky still factors.
+MIN_EIGENVALUE = 1e-6
+
+
 def cholesky_factor(matrix: np.ndarray) -> np.ndarray | None:
     """The lower Cholesky factor of a correlation matrix, None where it is not positive
-    definite."""
+    definite by a margin (its smallest eigenvalue below MIN_EIGENVALUE)."""
+    if not np.linalg.eigvalsh(matrix).min() >= MIN_EIGENVALUE:
+        return None
     try:
         return np.linalg.cholesky(matrix)
     except np.linalg.LinAlgError:

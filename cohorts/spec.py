@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from popsim.cohorts.copula import cholesky_factor, correlation_matrix, is_degenerate
+from popsim.cohorts.copula import (
+    MIN_EIGENVALUE, cholesky_factor, correlation_matrix, is_degenerate,
+)
 from popsim.cohorts.sexes import SEXES, by_sex
 from popsim.cohorts.timing import EJECTION_SHARE, SHARE_NAME, ActivationTiming, parse_timing
 from popsim.model.body import BODY_BUILD, BODY_SIZE
@@ -245,8 +247,10 @@ def _correlations(entries, drawn: tuple[ParameterDistribution, ...]) -> tuple[Co
         matrix = correlation_matrix(names, ((*c.between, c.r) for c in out))
         if cholesky_factor(matrix) is None:
             smallest = float(np.linalg.eigvalsh(matrix).min())
-            raise InputError("correlations", "a positive definite correlation matrix (its "
-                             f"smallest eigenvalue is {smallest:.3g})")
+            raise InputError("correlations", "a positive definite correlation matrix, its "
+                             f"smallest eigenvalue at least {MIN_EIGENVALUE:g} (it is "
+                             f"{smallest:.3g}: one parameter is, or nearly is, a linear "
+                             "function of others)")
     return tuple(out)
 
 

@@ -713,3 +713,17 @@ def test_a_cohort_of_a_paper_case_draws_from_the_nominal_definition(tmp_path):
     assert graded.spec.name == load_spec().name
     frame = popsim.cohort(n=3, case=4, valve="M1", seed=2, max_beats=4)
     assert "nominal" in frame.attrs["popsim"]["cohort_definition"]
+
+
+def test_a_correlation_matrix_singular_to_rounding_is_refused():
+    """r(a,c) = r(a,b) r(b,c) + sqrt(1 - r(a,b)^2) sqrt(1 - r(b,c)^2) makes c a linear function
+    of a and b: eigenvalues of about 1e-16, which Cholesky still factors, and a posterior's
+    chain that cannot move (issue 37, D14)."""
+    text = load_spec(NOMINAL_SPEC).text + "".join(
+        f'\n[[correlations]]\nbetween = ["{a}", "{b}"]\nr = {r}\n'
+        for a, b, r in (("lv_es", "c_sat", 0.6), ("c_sat", "r_sar", 0.8),
+                        ("lv_es", "r_sar", 0.96)))
+    with pytest.raises(InputError, match=r"smallest eigenvalue at least 1e-06 \(it is "
+                                         r"-?\d.*e-1\d: one parameter is, or nearly is, a "
+                                         r"linear function of others\)"):
+        parse_spec(text)
