@@ -5,7 +5,9 @@ definition written atomically."""
 from __future__ import annotations
 
 import hashlib
+import json
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,12 +18,14 @@ from popsim.calibration.definition import check_fit_names, fittable, text_digest
 from popsim.calibration.iterations import Iteration, best_iteration, calibrate_definition
 from popsim.model.defaults import ACCEPT_SHARE
 from popsim.calibration.observables import OBSERVABLE_INDEX
+from popsim.calibration.population import minimum_members
 from popsim.calibration.targets import TargetSet, load_targets
+from popsim.cohorts.grades import check_grade
 from popsim.cohorts.spec import CohortSpec, parse_spec
 from popsim.solver import SolverSettings
-from popsim.errors import InputError
-from popsim.io.files import atomic_path
-from popsim.io.guard import check_not_an_input, check_output_path
+from popsim.errors import InputError, PopsimWarning
+from popsim.io.files import atomic_path, load_json
+from popsim.io.guard import OutputLock, check_not_an_input, check_output_path, check_unlocked
 from popsim.progress import Progress
 from popsim.io.read import read
 from popsim.virtual_cohort.run import run_to_parquet
@@ -45,6 +49,30 @@ def fitting_targets(targets: TargetSet) -> TargetSet:
 def iterations_folder(out: Path) -> Path:
     """Where a calibration writing ``out`` keeps its finished iterations."""
     return out.with_name(out.name + ".iterations")
+
+
+SETTINGS_FILE = "settings.json"  # in OUT.iterations/: what the run began with
+
+
+def check_iterations_folder(out: Path, resume: bool) -> None:
+    """OUT.iterations/ free for a new run, a folder (not a file) for a resumed one."""
+    folder = iterations_folder(out)
+    if folder.exists() and not folder.is_dir():
+        raise InputError("out", f"a path whose {folder.name} is free (it is a file)", str(out))
+    if folder.exists() and not resume:
+        raise InputError("out", f"a path whose {folder.name}/ does not exist yet (it holds "
+                         "an earlier run: --resume continues it)", str(out))
+
+
+def check_options(iterations: int, accept: float, members: int | None, seed: int) -> None:
+    if not 1 <= iterations <= MAX_ITERATIONS:
+        raise InputError("iterations", f"an integer in [1, {MAX_ITERATIONS}]", iterations)
+    if not 0.0 < accept <= 1.0:
+        raise InputError("accept", "a share in (0, 1]", accept)
+    if members is not None and members < 1:
+        raise InputError("members", "an integer >= 1", members)
+    if not 0 <= seed < 2 ** 63 - MAX_ITERATIONS:
+        raise InputError("seed", "an integer in [0, 2^63 - 20)", seed)
 
 
 @dataclass(frozen=True)
@@ -103,30 +131,81 @@ class DefinitionRun:
                 accept: float = ACCEPT_SHARE, couple_body: bool = False,
                 overwrite: bool = False) -> "DefinitionRun":
         """Every check that can refuse the run, before any work: an output that is one of
-        the inputs (a targets file, say) or an existing definition without ``overwrite``."""
-        check_not_an_input(Path(out), [*map(Path, paths), *map(Path, targets)])
-        folder = iterations_folder(Path(out))
-        if folder.exists() and not resume:
-            raise InputError("out", f"a path whose {folder.name}/ does not exist yet (it "
-                             "holds an earlier run: --resume continues it)", str(out))
-        check_output_path(Path(out), "out", (".toml",), overwrite=overwrite or resume)
-        if not 1 <= iterations <= MAX_ITERATIONS:
-            raise InputError("iterations", f"an integer in [1, {MAX_ITERATIONS}]", iterations)
-        if not 0.0 < accept <= 1.0:
-            raise InputError("accept", "a share in (0, 1]", accept)
-        if members is not None and members < 1:
-            raise InputError("members", "an integer >= 1", members)
-        if not 0 <= seed < 2 ** 63 - MAX_ITERATIONS:
-            raise InputError("seed", "an integer in [0, 2^63 - 20)", seed)
+        the inputs (a targets file, say) or an existing definition without ``overwrite``,
+        another writer, the options, the wide files (one definition, one valve model), the
+        members the targets need, and on --resume the settings the run began with."""
+        out = Path(out)
+        check_not_an_input(out, [*map(Path, paths), *map(Path, targets)])
+        check_unlocked(out)
+        check_iterations_folder(out, resume)
+        check_output_path(out, "out", (".toml",), overwrite=overwrite or resume)
+        check_options(iterations, accept, members, seed)
         wides = [WideCohort.read(Path(p)) for p in paths]
         if len({w.definition for w in wides}) > 1:
             raise InputError("WIDE", "cohorts drawn from one definition")
+        valves = sorted({w.fingerprint["valve"] for w in wides})
+        if len(valves) > 1:
+            raise InputError("WIDE", "cohorts of one valve model (the definition is fitted "
+                             "for one; these are of " + " and ".join(valves) + ")")
         spec = parse_spec(wides[0].definition, "the wide cohort's definition")
         names = fittable(spec) if fit is None else [n.strip() for n in fit.split(",")]
-        run = cls(wides, spec, [fitting_targets(load_targets(t)) for t in targets],
-                  check_fit_names(spec, names), Path(out), iterations, members, seed, resume,
-                  quiet, accept, couple_body)
+        target_sets = [fitting_targets(load_targets(t)) for t in targets]
+        run = cls(wides, spec, target_sets, check_fit_names(spec, names), out, iterations,
+                  members, seed, resume, quiet, accept, couple_body)
+        run.check_members()
+        run.check_settings()
         return run
+
+    def settings(self) -> dict:
+        """What decides the iterations' cohorts and fits: a resume must match it."""
+        return {"wide": [hashlib.sha256(w.path.read_bytes()).hexdigest()[:16]
+                         for w in self.wides],
+                "targets": [text_digest(t.text) for t in self.target_sets],
+                "fit": self.names, "members": self.members, "seed": self.seed,
+                "accept": self.accept, "couple_body": self.couple_body}
+
+    def check_settings(self) -> None:
+        """On --resume, the settings recorded by the run it continues (SETTINGS_FILE)."""
+        recorded = self.folder / SETTINGS_FILE
+        if not self.resume or not recorded.exists():
+            return
+        try:
+            before = load_json(recorded.read_text())
+        except (OSError, ValueError):
+            before = None
+        now = json.loads(json.dumps(self.settings()))
+        if not isinstance(before, dict):
+            raise InputError("resume", f"a run whose {recorded} is readable (remove "
+                             f"{self.folder} to start again)")
+        changed = [key for key in now if before.get(key) != now[key]]
+        if changed:
+            raise InputError("resume", "given with the settings of the run it continues (" +
+                             ", ".join(f"{k}: {before.get(k)!r} then, {now[k]!r} now"
+                                       if k in ("members", "seed", "accept", "couple_body",
+                                                "fit") else f"{k} differ"
+                                       for k in changed) + f"; or remove {self.folder})")
+
+    def group_sizes(self) -> list[int]:
+        """Members per grade of each wide file's iteration cohort: the wide file's own, or
+        --members shared among the files in proportion to their sizes (all their grades)."""
+        sizes = [w.fingerprint["n"] * len(check_grade(w.fingerprint["grade"]))
+                 for w in self.wides]
+        if self.members is None:
+            return [w.fingerprint["n"] for w in self.wides]
+        return [max(1, round(self.members * size / sum(sizes)
+                             / len(check_grade(w.fingerprint["grade"]))))
+                for w, size in zip(self.wides, sizes)]
+
+    def check_members(self) -> None:
+        """--members of at least what the targets' fit needs (minimum_members), before any
+        cohort runs."""
+        needed = minimum_members(self.target_sets)
+        total = sum(n * len(check_grade(w.fingerprint["grade"]))
+                    for n, w in zip(self.group_sizes(), self.wides))
+        if self.members is not None and total < needed:
+            raise InputError("members", f"an integer >= {needed} (the targets fit "
+                             f"{(needed - 2) // 2} observables: two members each and two more)",
+                             self.members)
 
     @property
     def folder(self) -> Path:
@@ -146,18 +225,19 @@ class DefinitionRun:
     def simulate(self, text: str, k: int) -> pd.DataFrame:
         """Iteration k's cohort: each wide request again, from the definition ``text``."""
         self.folder.mkdir(parents=True, exist_ok=True)
+        if not (self.folder / SETTINGS_FILE).exists():
+            with atomic_path(self.folder / SETTINGS_FILE) as tmp:
+                tmp.write_text(json.dumps(self.settings(), indent=1))
         with atomic_path(self.folder / f"definition-{k}.toml") as tmp:
             tmp.write_text(text)
         spec = parse_spec(text, f"iteration {k}'s definition")
         frames = []
-        total = sum(w.fingerprint["n"] for w in self.wides)
-        for i, wide in enumerate(self.wides):
-            n = wide.fingerprint["n"] if self.members is None else max(
-                1, round(self.members * wide.fingerprint["n"] / total))
+        for i, (wide, n) in enumerate(zip(self.wides, self.group_sizes())):
             request = wide.request(spec, n, self.seed + k)
             path = self.folder / f"cohort-{k}-{i}-{wide.fingerprint['grade']}.parquet"
-            if path.exists() and read(path).attrs["popsim"].get("cohort_definition") == text:
-                frames.append(read(path))
+            kept = saved_cohort(path, text, n)
+            if kept is not None:
+                frames.append(kept)
                 continue
             progress = Progress(request.size, quiet=self.quiet)
             try:
@@ -169,22 +249,46 @@ class DefinitionRun:
         return pd.concat(frames, ignore_index=True)
 
     def execute(self) -> str:
-        """Run the iterations, write the best definition; the summary as text."""
+        """Run the iterations, write the best definition; the summary as text. The run holds
+        OUT's lock throughout, so a second run on the same --out is refused by name."""
         def report(line: str) -> None:
             if not self.quiet:
                 print(f"calibrate definition: {line}", file=sys.stderr)
 
         table = pd.concat([w.frame for w in self.wides], ignore_index=True)
-        history = calibrate_definition(self.spec, table, self.target_sets, self.names,
-                                       self.simulate, self.iterations, self.about, report,
-                                       self.accept, self.couple_body)
-        best = best_iteration(history)
         command = " ".join(["popsim", *(a for a in sys.argv[1:] if a != "--resume")])
-        with atomic_path(self.out) as tmp:
-            tmp.write_text(f"# Made by: {command}\n# (iteration {best.number} of {len(history)}: "
-                           f"its cohort needs weights of effective size {best.share:.0%} of "
-                           f"its members to meet the targets)\n{best.text}")
+        with OutputLock(self.out, command):
+            history = calibrate_definition(self.spec, table, self.target_sets, self.names,
+                                           self.simulate, self.iterations, self.about, report,
+                                           self.accept, self.couple_body)
+            best = best_iteration(history)
+            with atomic_path(self.out) as tmp:
+                tmp.write_text(f"# Made by: {command}\n# (iteration {best.number} of "
+                               f"{len(history)}: its cohort needs weights of effective size "
+                               f"{best.share:.0%} of its members to meet the targets)\n"
+                               f"{best.text}")
         return describe_run(history, best, self.out)
+
+
+def saved_cohort(path: Path, text: str, n: int) -> pd.DataFrame | None:
+    """An iteration's cohort saved by an earlier run of this one, if it is whole and was
+    drawn from ``text`` with n members per grade; a damaged one is removed (computed again,
+    with a warning)."""
+    if not path.exists():
+        return None
+    try:
+        frame = read(path)
+    except InputError as err:
+        warnings.warn(f"{path.name} of an earlier run is damaged and is computed again "
+                      f"({err.allowed})", PopsimWarning, stacklevel=2)
+        path.unlink()
+        return None
+    request = frame.attrs["popsim"].get("request")
+    same_size = isinstance(request, dict) and \
+        (request.get("fingerprint") or {}).get("n") == n
+    if frame.attrs["popsim"].get("cohort_definition") == text and same_size:
+        return frame
+    return None
 
 
 def cohort_distance(report: pd.DataFrame) -> pd.Series:

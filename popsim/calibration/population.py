@@ -128,6 +128,18 @@ def _constraints(table: pd.DataFrame, target_sets, usable: np.ndarray):
     return np.column_stack(columns), np.concatenate(slacks)
 
 
+def fitted_observables(target_sets) -> list[str]:
+    """Every observable the targets fit or select on."""
+    return sorted({n for t in target_sets for n in t.observables}
+                  | {c.observable for t in target_sets for c in t.selection})
+
+
+def minimum_members(target_sets) -> int:
+    """Members of status ok a fit to ``target_sets`` needs at least: two per observable and
+    two more."""
+    return 2 * len(fitted_observables(target_sets)) + 2
+
+
 def fit_population(table: pd.DataFrame, targets, extra=None) -> PopulationFit:
     """Weights of the rows of a cohort table that match ``targets`` (one TargetSet or
     several, each on the members it applies to), and the fit's report. ``extra`` adds
@@ -136,13 +148,12 @@ def fit_population(table: pd.DataFrame, targets, extra=None) -> PopulationFit:
     target_sets = (targets,) if isinstance(targets, TargetSet) else tuple(targets)
     if "status" not in table:
         raise InputError("RESULTS", "a popsim cohort table (column status is missing)")
-    names = sorted({n for t in target_sets for n in t.observables}
-                   | {c.observable for t in target_sets for c in t.selection})
+    names = fitted_observables(target_sets)
     values = observed(table, names)
     usable = (table["status"].astype(str) == "ok").to_numpy() & np.isfinite(values).all(axis=1)
-    if usable.sum() < 2 * len(names) + 2:
-        raise InputError("RESULTS", f"a cohort with at least {2 * len(names) + 2} members of "
-                         "status ok and every observable finite", int(usable.sum()))
+    if usable.sum() < minimum_members(target_sets):
+        raise InputError("RESULTS", f"a cohort with at least {minimum_members(target_sets)} "
+                         "members of status ok and every observable finite", int(usable.sum()))
     moments, slack = _constraints(table, target_sets, usable)
     if extra is not None:
         moments = np.column_stack([moments, extra[0][usable]])

@@ -489,6 +489,74 @@ def test_calibrate_definition_writes_a_definition_with_its_provenance(small_wide
                             "--iterations", "1", "--members", "40", "--quiet", "--resume"],
                            tmp_path)
     assert code == 0, err
+    # a resume with other settings is refused, naming them (issue 37, D05)
+    code, _, err = run_cli(["calibrate", "definition", small_wide, "--targets",
+                            "seas.toml", "--out", "fitted.toml", "--iterations", "1",
+                            "--members", "30", "--quiet", "--resume"], tmp_path)
+    assert code == 2 and "members: 40 then, 30 now" in err, err
+    # a damaged iteration cohort is computed again on --resume (D16)
+    (cohort,) = (tmp_path / "fitted.toml.iterations").glob("cohort-1-*.parquet")
+    cohort.write_bytes(cohort.read_bytes()[:100])
+    code, _, err = run_cli(["calibrate", "definition", small_wide, "--targets",
+                            "seas.toml", "--out", "fitted.toml", "--iterations", "1",
+                            "--members", "40", "--quiet", "--resume"], tmp_path)
+    assert code == 0, err
+    assert f"{cohort.name} of an earlier run is damaged and is computed again" in err
+    assert len(pd.read_parquet(cohort)) == 40
+
+
+def test_calibrate_definition_shares_members_over_the_grades(small_wide, tmp_path):
+    """--members counts every member of an iteration, whatever the wide file's grades
+    (issue 37, D08): 20 members of a grade-all wide file are 4 a grade, not 20."""
+    from popsim.calibration.definition_run import DefinitionRun
+
+    (tmp_path / "seas.toml").write_text(_without_selection("seas_low_gradient_severe"))
+    run = DefinitionRun.prepare([small_wide], [str(tmp_path / "seas.toml")], tmp_path / "f.toml", None, 1, 40,
+                                1, False, True)
+    assert run.group_sizes() == [40]
+    wide = run.wides[0]
+    everyone = dict(wide.fingerprint, grade="all")
+    run.wides[0] = type(wide)(wide.path, wide.frame, everyone)
+    run.members = 20
+    assert run.group_sizes() == [4]
+
+
+def test_calibrate_definition_refuses_what_it_would_fail_on_later(small_wide, tmp_path):
+    """Before any cohort runs (issue 37): --members below what the targets need (D06), wide
+    files of two valve models (D09), a file where OUT.iterations/ goes (D16)."""
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    (tmp_path / "seas.toml").write_text(_without_selection("seas_low_gradient_severe"))
+    base = ["calibrate", "definition", "wide.parquet", "--targets", "seas.toml", "--out",
+            "f.toml", "--quiet"]
+    shutil.copy(small_wide, tmp_path / "wide.parquet")
+    code, _, err = run_cli([*base, "--members", "5"], tmp_path)
+    assert code == 2 and "--members must be an integer >= " in err, err
+    table = pq.read_table(small_wide)
+    meta = dict(table.schema.metadata)
+    meta[b"popsim.request"] = meta[b"popsim.request"].replace(b'"valve": "M1"',
+                                                              b'"valve": "M3"')
+    pq.write_table(table.replace_schema_metadata(meta), tmp_path / "m3.parquet")
+    code, _, err = run_cli([*base, "m3.parquet"], tmp_path)
+    assert code == 2 and "cohorts of one valve model" in err and "M1 and M3" in err, err
+    (tmp_path / "f.toml.iterations").write_text("")
+    code, _, err = run_cli(base, tmp_path)
+    assert code == 2 and "f.toml.iterations is free (it is a file)" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "f.toml.iterations", "m3.parquet", "seas.toml", "wide.parquet"]
+    # another calibration writing f.toml holds its lock: refused by name, even for --resume
+    # (D20)
+    import json
+    import os
+    import socket
+    (tmp_path / "f.toml.iterations").unlink()
+    (tmp_path / "f.toml.lock").write_text(json.dumps({"pid": os.getpid(),
+                                                      "host": socket.gethostname()}))
+    for extra in ([], ["--resume"]):
+        code, _, err = run_cli([*base, *extra], tmp_path)
+        assert code == 2 and "being written by popsim pid" in err, err
 
 
 @pytest.mark.parametrize("args, field", [
