@@ -55,6 +55,7 @@ class DatasetStore(ChunkStore):
             raise RuntimeError(f"partition {index} came back with {found} rows, not {rows}")
         with atomic_path(self.path(index)) as tmp:
             tmp.write_bytes(data)
+        self.record_digest(self.path(index))
 
     def finish(self, n_parts: int, metadata: dict[str, str]) -> None:
         """The dataset's metadata files, then the directory renamed to OUT."""

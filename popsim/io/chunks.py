@@ -4,14 +4,17 @@ While a run goes on, every finished chunk is a complete Parquet file of its own 
 ``OUT.parts/`` (written to a temporary name and renamed, so a kill never leaves half a chunk),
 next to a manifest with the run's fingerprint (everything that decides its rows). At the end
 the chunks become the row groups of ``OUT``, written to a temporary file and renamed into
-place: a file under the final name is always complete. A resume reads the manifest, keeps the
-chunks already there and computes the rest. The store knows tables and fingerprints, not what
-made them.
+place: a file under the final name is always complete. Each chunk's SHA-256 is appended to
+``OUT.parts/checksums.txt`` once it is in place. A resume reads the manifest, keeps the chunks
+already there whose checksum matches (a chunk changed on disk since, by a bit, is computed
+again) and computes the rest. The store knows tables and fingerprints, not what made them.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import shutil
 import warnings
 from pathlib import Path
@@ -27,6 +30,12 @@ from popsim.io.files import (
 from popsim.io.guard import PARTS_SUFFIX, arrow_path
 
 MANIFEST = "manifest.json"
+CHECKSUMS = "checksums.txt"  # one line per saved chunk: NAME SHA256, appended
+
+
+def file_digest(path: Path) -> str:
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
 
 
 def parts_directory(out: Path) -> Path:
@@ -55,6 +64,7 @@ class ChunkStore:
         self.dir.mkdir(parents=True, exist_ok=True)
         manifest = self.dir / MANIFEST
         if not manifest.exists():
+            (self.dir / CHECKSUMS).touch()  # a run that keeps checksums, before any chunk
             with atomic_path(manifest) as tmp:
                 tmp.write_text(json.dumps(self.fingerprint, indent=1, sort_keys=True))
 
@@ -126,12 +136,14 @@ class ChunkStore:
         """The chunks already saved whole; a damaged one (unreadable, or with the wrong row
         count) is removed, named in a warning, and computed again."""
         done, damaged = set(), []
+        recorded = self.recorded_digests()
         for index, (lo, hi) in enumerate(bounds):
             path = self.path(index)
             if not path.exists():
                 continue
             try:
-                whole = pq.read_metadata(arrow_path(path)).num_rows == hi - lo
+                whole = pq.read_metadata(arrow_path(path)).num_rows == hi - lo and (
+                    recorded is None or recorded.get(path.name) == file_digest(path))
             except (OSError, pa.ArrowInvalid):
                 whole = False
             if whole:
@@ -147,6 +159,30 @@ class ChunkStore:
 
     def save(self, index: int, table: pa.Table) -> None:
         write_table_atomically(table, self.path(index))
+        self.record_digest(self.path(index))
+
+    def record_digest(self, path: Path) -> None:
+        """Append the SHA-256 of a chunk now in place to CHECKSUMS (a crash before the line is
+        whole leaves the chunk unrecorded: computed again)."""
+        line = f"{path.name} {file_digest(path)}\n"
+        with open(self.dir / CHECKSUMS, "a") as handle:
+            handle.write(line)
+            handle.flush()
+            os.fsync(handle.fileno())
+
+    def recorded_digests(self) -> dict[str, str] | None:
+        """{chunk name: SHA-256} of CHECKSUMS; None for a run that kept none (started by a
+        popsim before checksums, whose chunks are checked by their row counts only)."""
+        try:
+            text = (self.dir / CHECKSUMS).read_text()
+        except FileNotFoundError:
+            return None
+        digests = {}
+        for line in text.splitlines():
+            name, _, digest = line.partition(" ")
+            if len(digest) == 64:
+                digests[name] = digest
+        return digests
 
     def finish(self, n_chunks: int, metadata: dict[str, str]) -> None:
         """All chunks as the row groups of the final file, renamed into place."""

@@ -511,8 +511,8 @@ def test_calibrate_definition_shares_members_over_the_grades(small_wide, tmp_pat
     from popsim.calibration.definition_run import DefinitionRun
 
     (tmp_path / "seas.toml").write_text(_without_selection("seas_low_gradient_severe"))
-    run = DefinitionRun.prepare([small_wide], [str(tmp_path / "seas.toml")], tmp_path / "f.toml", None, 1, 40,
-                                1, False, True)
+    run = DefinitionRun.prepare([small_wide], [str(tmp_path / "seas.toml")], tmp_path / "f.toml",
+                                None, 1, 40, 1, False, True)
     assert run.group_sizes() == [40]
     wide = run.wides[0]
     everyone = dict(wide.fingerprint, grade="all")
