@@ -22,7 +22,7 @@ from popsim.errors import InputError
 from popsim.io.files import (
     PARTS_STEM, REQUEST_KEY, atomic_path, encoded_metadata,
 )
-from popsim.io.chunks import MANIFEST, ChunkStore
+from popsim.io.chunks import CHECKSUMS, MANIFEST, ChunkStore
 from popsim.io.guard import arrow_path
 
 COMMON_METADATA = "_common_metadata"
@@ -71,6 +71,7 @@ class DatasetStore(ChunkStore):
         for leftover in self.dir.glob(".*.partial"):  # of a write a kill interrupted
             leftover.unlink()
         (self.dir / MANIFEST).unlink()
+        (self.dir / CHECKSUMS).unlink(missing_ok=True)  # the run's, not the dataset's
         _replace_directory(self.dir, self.out)
 
 
