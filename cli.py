@@ -941,6 +941,16 @@ def calibrate_definition(
     print(run.execute())
 
 
+WALKERS_HELP = ("emcee walkers: even, and at least twice the parameters the posterior is over "
+                "(the definition's varying ones and the area).")
+STEPS_HELP = ("emcee steps, >= 20; the first half is burn-in. A chain shorter than 50 "
+              "autocorrelation times (emcee's rule) is warned of.")
+POSTERIOR_MEMBERS_HELP = ("Posterior draws written as members, at most (the thinned chain's "
+                          "distinct draws, where it holds fewer).")
+POSTERIOR_OUT_HELP = ("The posterior members, a cohort table: distinct draws of the thinned "
+                      "chain (default PATIENT-posterior.parquet in this folder).")
+
+
 @command("The posterior of one patient's parameters from their measurements.",
          "popsim calibrate patient patient.toml --out posterior.parquet",
          "popsim calibrate patient patient.toml --valve M1 --steps 200 --walkers 32",
@@ -952,13 +962,11 @@ def calibrate_patient(
     valve: Valve = _valve_option(),
     spec: Optional[Path] = _option(None, help=SPEC_HELP + " Its distributions are the prior.",
                                    panel=MODEL),
-    walkers: int = _option(32, help="emcee walkers (even, at least twice the parameters).",
-                           panel=SOLVER),
-    steps: int = _option(400, help="emcee steps (the first half is burn-in).", panel=SOLVER),
-    members: int = _option(500, help="Posterior draws written as members.", panel=OUTPUT),
+    walkers: int = _option(32, help=WALKERS_HELP, panel=SOLVER),
+    steps: int = _option(400, help=STEPS_HELP, panel=SOLVER),
+    members: int = _option(500, help=POSTERIOR_MEMBERS_HELP, panel=OUTPUT),
     seed: int = _option(0, help="Seed of the walkers' start and moves.", panel=COHORT),
-    out: Optional[Path] = _option(None, help="The posterior members, a cohort table (default "
-                                  "PATIENT-posterior.parquet).", panel=OUTPUT),
+    out: Optional[Path] = _option(None, help=POSTERIOR_OUT_HELP, panel=OUTPUT),
     figure: Optional[Path] = _option(None, help="Corner plot, PNG, SVG or PDF (default "
                                      "PATIENT-posterior.png).", panel=OUTPUT),
     quiet: bool = _flag(False, "--quiet", "No progress output.", OUTPUT),
@@ -977,7 +985,7 @@ def calibrate_patient(
     from popsim.progress import Progress
     from popsim.plots import figures as plots
 
-    out = out or _default_output(patient, "-posterior.parquet", "PATIENT")
+    out = out or Path(_default_output(patient, "-posterior.parquet", "PATIENT").name)
     figure = figure or out.with_suffix(".png")
     _check_table_and_figure(out, figure, (patient,), overwrite)
     if members < 1:
@@ -989,17 +997,38 @@ def calibrate_patient(
             posterior = sample_posterior(model, walkers, steps, seed, advance)
     finally:
         progress.close()
-    summary = posterior.summary()
-    print(summary.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-    print(f"acceptance {posterior.acceptance:.2f}, {posterior.evaluations} model runs; "
-          "not identified by these data: " + (", ".join(
-              summary.parameter[~summary.identified]) or "none"))
+    summary = _print_posterior(posterior)
+    table, check = posterior_table(model, posterior, members, seed,
+                                   " ".join(["popsim", *sys.argv[1:]]))
+    _print_predictive_check(check)
     with _writing(out, figure):
-        write_table_atomically(posterior_table(model, posterior, members, seed, " ".join(
-            ["popsim", *sys.argv[1:]])), out)
+        write_table_atomically(table, out)
         plots.save(plots.corner(posterior.samples, posterior.names,
                                 summary["identified"].tolist()), figure)
-    print(f"wrote {out} and {figure}")
+    print(f"wrote {out} ({table.num_rows} members: the distinct draws of the chain thinned "
+          f"every {posterior.thin} steps, of --members {members}) and {figure}")
+
+
+def _print_posterior(posterior):
+    """The posterior's summary, what the data leave unidentified and, for a chain that meets
+    emcee's rule, its convergence (a shorter one was warned of); returns the summary."""
+    summary = posterior.summary()
+    print(summary.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    print(f"{posterior.evaluations} model runs; not identified by these data: " + (", ".join(
+        summary.parameter[~summary.identified]) or "none"))
+    if posterior.converged:
+        print(posterior.convergence_text())
+    return summary
+
+
+def _print_predictive_check(check) -> None:
+    """Each measurement beside the posterior's prediction of it, with its percentile there."""
+    print("posterior predictive check (members' values plus each measurement's error):")
+    for r in check.itertuples():
+        verdict = "" if r.reproduced else "  <- not reproduced (outside the central 95%)"
+        print(f"  {r.observable:<32} measured {r.measured:8.3g} ± {r.sd:<6.3g} predicted "
+              f"{r.predicted_median:8.3g} [{r.predicted_low_90:.3g}, {r.predicted_high_90:.3g}]"
+              f"  percentile {r.percentile:5.1f}{verdict}")
 
 
 @command("Predict a posterior's patients with a new valve, heart rate or contractility.",

@@ -25,7 +25,11 @@ The patient TOML:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +47,7 @@ from popsim.cohorts.copula import (
 from popsim.cohorts.sampler import draw_distribution, parameter_values
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, load_spec
 from popsim.solver import run_cohort
-from popsim.errors import InputError, RunFailed
+from popsim.errors import InputError, PopsimWarning, RunFailed
 from popsim.io.files import METADATA_PREFIX, with_metadata
 from popsim.kernels import layout
 from popsim.model.cases import base_area_cm2, set_opening_ratio
@@ -66,6 +70,11 @@ IDENTIFIED_SHRINKAGE = 0.3
 # Below this mean acceptance the walkers have barely left their starts: no posterior. A
 # well-mixed affine-invariant ensemble accepts 0.2-0.5 (Foreman-Mackey et al. 2013).
 MIN_ACCEPTANCE = 0.01
+# emcee's rule for a trustworthy estimate of the integrated autocorrelation time, and so of the
+# posterior: a chain (after burn-in) at least this many autocorrelation times long
+# (Foreman-Mackey et al. 2013; emcee's get_autocorr_time, tol=50).
+AUTOCORRELATION_LENGTHS = 50
+MIN_STEPS = 20
 
 
 @dataclass(frozen=True)
@@ -296,6 +305,53 @@ class Posterior:
     evaluations: int
     walkers: int
     steps: int
+    autocorrelation: np.ndarray  # emcee's integrated autocorrelation time per coordinate, steps
+
+    @property
+    def kept_steps(self) -> int:
+        """Steps after burn-in (the first half)."""
+        return self.steps - self.steps // 2
+
+    @property
+    def converged(self) -> bool:
+        """Whether the chain meets emcee's rule: at least AUTOCORRELATION_LENGTHS times its
+        largest autocorrelation time long."""
+        return bool(self.kept_steps >= AUTOCORRELATION_LENGTHS * self.autocorrelation.max())
+
+    @property
+    def thin(self) -> int:
+        """Steps between kept draws: half the largest autocorrelation time."""
+        return max(1, int(np.ceil(self.autocorrelation.max() / 2)))
+
+    def draws(self) -> np.ndarray:
+        """The distinct draws of the chain thinned by ``thin`` (a rejected move repeats the
+        walker's state: repeats are one draw), [draw, coordinate], in chain order."""
+        by_walker = self.samples.reshape(self.kept_steps, self.walkers, -1)[::self.thin]
+        flat = by_walker.reshape(-1, self.samples.shape[1])
+        _, first = np.unique(flat, axis=0, return_index=True)
+        return flat[np.sort(first)]
+
+    def diagnostics(self) -> dict:
+        """The chain's convergence as the command prints and stores it."""
+        tau = float(self.autocorrelation.max())
+        return {"walkers": self.walkers, "steps": self.steps, "burn_in": self.steps // 2,
+                "acceptance": self.acceptance, "autocorrelation_time_max": tau,
+                "steps_needed": int(np.ceil(2 * AUTOCORRELATION_LENGTHS * tau)),
+                "effective_draws": float(self.walkers * self.kept_steps / tau),
+                "thin": self.thin, "distinct_draws": int(len(self.draws())),
+                "converged": self.converged}
+
+    def convergence_text(self) -> str:
+        """One line on the chain; a warning's words where it is too short for emcee's rule."""
+        d = self.diagnostics()
+        line = (f"acceptance {d['acceptance']:.2f}; autocorrelation time up to "
+                f"{d['autocorrelation_time_max']:.1f} steps over {self.kept_steps} steps after "
+                f"burn-in (about {d['effective_draws']:.0f} independent draws)")
+        if self.converged:
+            return line
+        return (line + f": too short for emcee's rule of {AUTOCORRELATION_LENGTHS} "
+                "autocorrelation times, so the posterior and its intervals are not to be "
+                f"trusted yet (--steps {d['steps_needed']} or more)")
 
     def summary(self) -> pd.DataFrame:
         """Per coordinate: posterior median and 90% interval, prior and posterior sd, the
@@ -320,8 +376,8 @@ def sample_posterior(model: PatientModel, walkers: int = 32, steps: int = 400,
     if walkers < 2 * ndim or walkers % 2:
         raise InputError("walkers", f"an even number >= {2 * ndim} (twice the parameters)",
                          walkers)
-    if steps < 20:
-        raise InputError("steps", "an integer >= 20", steps)
+    if steps < MIN_STEPS:
+        raise InputError("steps", f"an integer >= {MIN_STEPS}", steps)
     start = model.prior_draws(walkers * 20, rng)
     measured = {m.observable: m for m in model.patient.measurements}
     if "valve_area_cm2" in measured:
@@ -343,8 +399,15 @@ def sample_posterior(model: PatientModel, walkers: int = 32, steps: int = 400,
                         "is no posterior; measurement sds far below what the model can match, "
                         "or measurements no member reaches, do this")
     chain = sampler.get_chain(discard=steps // 2, flat=True)
-    return Posterior(model.names, chain, model.scale, acceptance, model.evaluations, walkers,
-                     steps)
+    with contextlib.redirect_stderr(io.StringIO()), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a short chain is judged by Posterior.converged
+        tau = sampler.get_autocorr_time(discard=steps // 2, quiet=True)
+    tau = np.where(np.isfinite(tau), tau, steps)  # a coordinate that never moved: unknown
+    posterior = Posterior(model.names, chain, model.scale, acceptance, model.evaluations,
+                          walkers, steps, np.maximum(tau, 1.0))
+    if not posterior.converged:
+        warnings.warn(posterior.convergence_text(), PopsimWarning, stacklevel=2)
+    return posterior
 
 
 def grade_of_area(area: np.ndarray) -> np.ndarray:
@@ -363,12 +426,13 @@ def grade_of_area(area: np.ndarray) -> np.ndarray:
 
 def posterior_members(model: PatientModel, posterior: Posterior, n: int,
                       seed: int = 0) -> tuple[CohortRequest, Members, dict]:
-    """n posterior draws (without replacement where the chain has enough) as a cohort's
-    members, run to steady state: what popsim.virtual_cohort.rows.chunk_table writes as a table."""
+    """n distinct posterior draws of the thinned chain (Posterior.draws; all of them where it
+    holds fewer) as a cohort's members, run to steady state: what
+    popsim.virtual_cohort.rows.chunk_table writes as a table."""
     rng = np.random.default_rng(seed)
-    pick = rng.choice(len(posterior.samples), size=min(n, len(posterior.samples)),
-                      replace=n > len(posterior.samples))
-    theta = posterior.samples[pick]
+    draws = posterior.draws()
+    pick = np.sort(rng.choice(len(draws), size=min(n, len(draws)), replace=False))
+    theta = draws[pick]
     params, valid = model.parameters(theta)
     theta, params = theta[valid], params[:, valid]
     starts = model.starts(theta, params)
@@ -389,15 +453,43 @@ def posterior_members(model: PatientModel, posterior: Posterior, n: int,
     return request, members, out
 
 
+PREDICTIVE_TAIL = 0.025  # a measurement beyond this tail of its predictive is not reproduced
+
+
+def predictive_check(model: PatientModel, members: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
+    """Posterior predictive check of each measurement: the members' value of its observable
+    plus the measurement's own error, N(0, sd); the measured value's place in that
+    distribution (its percentile), and whether it lies within its central 95%."""
+    rng = np.random.default_rng(seed)
+    ok = members[members["status"].astype(str) == "ok"]
+    rows = []
+    for m in model.patient.measurements:
+        values = OBSERVABLE_INDEX[m.observable].values(ok)
+        values = values[np.isfinite(values)]
+        predicted = values + rng.normal(0.0, m.sd, values.size) if values.size else values
+        share = float((predicted < m.value).mean()) if predicted.size else math.nan
+        low, median, high = (np.quantile(predicted, [0.05, 0.5, 0.95]) if predicted.size
+                             else (math.nan,) * 3)
+        rows.append({"observable": m.observable, "measured": m.value, "sd": m.sd,
+                     "predicted_median": median, "predicted_low_90": low,
+                     "predicted_high_90": high, "percentile": 100 * share,
+                     "reproduced": PREDICTIVE_TAIL <= share <= 1 - PREDICTIVE_TAIL})
+    return pd.DataFrame(rows)
+
+
 def posterior_table(model: PatientModel, posterior: Posterior, n: int, seed: int = 0,
-                    command: str | None = None) -> pa.Table:
+                    command: str | None = None) -> tuple[pa.Table, pd.DataFrame]:
     """n posterior members (posterior_members) as a cohort table, with the patient, the
-    sampler's settings and the posterior summary in its metadata (popsim.posterior)."""
+    sampler's settings and diagnostics, the predictive check of each measurement and the
+    posterior summary in its metadata (popsim.posterior); and that predictive check."""
     request, members, out = posterior_members(model, posterior, n, seed)
     table = chunk_table(request, members, 0, members.params.shape[1], out)
+    check = predictive_check(model, table.to_pandas())
     meta = output_metadata(request, command)
     meta[METADATA_PREFIX + "posterior"] = json.dumps({
         "patient": model.patient.text, "valve": model.valve, "walkers": posterior.walkers,
         "steps": posterior.steps, "acceptance": posterior.acceptance,
+        "diagnostics": posterior.diagnostics(),
+        "predictive_check": json.loads(check.to_json(orient="records")),
         "summary": json.loads(posterior.summary().to_json(orient="records"))})
-    return with_metadata(table, meta)
+    return with_metadata(table, meta), check

@@ -415,3 +415,54 @@ def test_whatif_keeps_each_member_s_ejection_share():
     assert np.all(member_shares(old, old) == nominal.timing.share_at_60_bpm)
     drawn = old.assign(ejection_share=[0.8, np.nan])
     assert member_shares(drawn, drawn).tolist() == [0.8, nominal.timing.share_at_60_bpm]
+
+
+def gaussian_model(measurements=()):
+    """A stand-in PatientModel whose posterior is a standard normal in two coordinates."""
+    from types import SimpleNamespace
+    return SimpleNamespace(names=["a", "b"], scale=np.ones(2), evaluations=0,
+                           prior_draws=lambda n, rng: rng.normal(size=(n, 2)),
+                           log_posterior=lambda theta: -0.5 * (theta ** 2).sum(axis=1),
+                           patient=SimpleNamespace(measurements=measurements))
+
+
+def test_a_chain_too_short_for_emcees_rule_is_warned_of_and_says_so():
+    """issue 37, U2: 20 steps gave a posterior with no word on its convergence."""
+    from popsim.calibration.patient import AUTOCORRELATION_LENGTHS
+    from popsim.errors import PopsimWarning
+
+    with pytest.warns(PopsimWarning, match="too short for emcee's rule of 50 autocorrelation "
+                                           r"times.*--steps \d+ or more"):
+        short = sample_posterior(gaussian_model(), walkers=8, steps=20, seed=0)
+    assert not short.converged and short.diagnostics()["converged"] is False
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PopsimWarning)
+        long = sample_posterior(gaussian_model(), walkers=8, steps=3000, seed=0)
+    d = long.diagnostics()
+    assert long.converged and d["converged"] is True
+    assert long.kept_steps >= AUTOCORRELATION_LENGTHS * d["autocorrelation_time_max"]
+    assert 0.2 < d["acceptance"] < 0.9 and d["steps_needed"] <= 3000
+
+
+def test_posterior_draws_are_thinned_and_distinct():
+    """No member twice: a rejected move repeats a walker's state, and the written members
+    were drawn with replacement from such a chain (issue 37, U2: 168 of 240 duplicates)."""
+    posterior = sample_posterior(gaussian_model(), walkers=8, steps=400, seed=1)
+    draws = posterior.draws()
+    assert len(np.unique(draws, axis=0)) == len(draws)
+    assert len(draws) <= posterior.walkers * -(-posterior.kept_steps // posterior.thin)
+    assert posterior.thin >= 1 and len(draws) > 8
+
+
+def test_the_predictive_check_places_each_measurement_in_its_prediction():
+    from popsim.calibration.patient import predictive_check
+
+    measured = (Measurement("heart_rate_bpm", 60.0, 2.0),
+                Measurement("heart_rate_bpm", 90.0, 2.0))
+    members = pd.DataFrame({"status": ["ok"] * 400,
+                            "heart_period": np.random.default_rng(0).normal(1.0, 0.01, 400)})
+    check = predictive_check(gaussian_model(measured), members)
+    assert check.reproduced.tolist() == [True, False]
+    assert 20 < check.percentile[0] < 80 and check.percentile[1] == 100.0
+    assert 58 < check.predicted_median[0] < 62
