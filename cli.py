@@ -562,10 +562,8 @@ def _run_request(run, quiet: bool, scheduler: str = "local", address: str | None
                            members=members)
     except KeyboardInterrupt:
         progress.close()
-        what = "partitions" if scheduler == "dask" else "chunks"
-        print(f"\ninterrupted: the finished {what} are kept in {out}.parts; rerun the same "
-              "command with --resume to complete it", file=sys.stderr)
-        _end_interrupted()
+        _say_interrupted(out, "partitions" if scheduler == "dask" else "chunks",
+                         scheduler == "dask")
     finally:
         progress.close()
     if not quiet:
@@ -1141,9 +1139,7 @@ def _run_trial(cohort: Path, families: tuple[list, list], seed: int, out: Path, 
                   command=" ".join(["popsim", *sys.argv[1:]]), plan=plan)
     except KeyboardInterrupt:
         progress.close()
-        print(f"\ninterrupted: the finished chunks are kept in {out}.parts; rerun the same "
-              "command with --resume to complete it", file=sys.stderr)
-        _end_interrupted()
+        _say_interrupted(out, "chunks")
     finally:
         progress.close()
     if not quiet:
@@ -1260,6 +1256,26 @@ INTERRUPTED = 130  # the exit code of a run ended by Ctrl-C or SIGTERM
 
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
+
+
+def _say_interrupted(out: Path, what: str, dataset: bool = False) -> None:
+    """What an interrupted run leaves: its finished chunks to resume, or nothing yet."""
+    if dataset:
+        from popsim.cluster.dataset import DatasetStore as Store
+    else:
+        from popsim.io.chunks import ChunkStore as Store
+    progress_saved = Store.saved_parts(out)
+    if progress_saved:
+        print(f"\ninterrupted: the {len(progress_saved)} finished {what} are kept in "
+              f"{out}.parts; rerun the same command with --resume to complete it",
+              file=sys.stderr)
+    else:
+        import shutil
+        from popsim.io.chunks import parts_directory
+        shutil.rmtree(parts_directory(out), ignore_errors=True)  # its manifest only
+        print(f"\ninterrupted before any of the {what} was finished: nothing was saved (rerun "
+              "the same command to start again)", file=sys.stderr)
+    _end_interrupted()
 
 
 def _end_interrupted() -> None:

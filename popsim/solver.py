@@ -237,6 +237,16 @@ def _signature(arguments: tuple) -> tuple:
     return tuple(numba.typeof(a) for a in arguments)
 
 
+def compile_pending(pending: list, gpu_stages: int | None) -> None:
+    """Compile each (kernel, signature) of ``pending``, and the GPU kernel for a method of
+    gpu_stages stages where given."""
+    for kernel, signature in pending:
+        kernel.compile(signature)
+    if gpu_stages is not None:
+        from popsim.kernels.gpu import cohort_kernel_for
+        cohort_kernel_for(gpu_stages)
+
+
 def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None = None) -> float:
     """Compile, or load from Numba's disk cache, every kernel a cohort on settings.device
     runs (the one-member integrator with waveform that finds the nominal start, and the cohort
@@ -271,10 +281,9 @@ def compile_kernels(settings: SolverSettings, say: Callable[[str], None] | None 
     notice.daemon = True
     notice.start()
     try:
-        for kernel, signature in pending:
-            kernel.compile(signature)
-        if gpu_pending:
-            cohort_kernel_for(n_stages)
+        # in a thread of its own, as a kernel runs: Ctrl-C during the compile then reaches
+        # the main thread, not LLVM's callbacks (where Python prints it and goes on)
+        call_interruptibly(compile_pending, pending, n_stages if gpu_pending else None)
     finally:
         notice.cancel()
     elapsed = time.monotonic() - start

@@ -100,6 +100,16 @@ def open_to_area(params: np.ndarray, area_cm2: float, field: str) -> None:
     set_opening_ratio(params, np.full(params.shape[1], area_cm2) / a_base)
 
 
+def bound_text(value: float, up: bool, digits: int = 4) -> str:
+    """A range's bound in ``digits`` significant figures, rounded inward (a lower bound up,
+    an upper one down), so that every number the message allows is allowed."""
+    if value == 0 or not math.isfinite(value):
+        return f"{value:g}"
+    scale = 10.0 ** (math.floor(math.log10(abs(value))) - digits + 1)
+    rounded = (math.ceil if up else math.floor)(value / scale) * scale
+    return f"{rounded:.{digits}g}"
+
+
 def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
     """Make the aortic valve of one parameter vector open to area_cm2 = A_base A_r: above
     the area of its closed stop, at most A_base (set_opening_ratio)."""
@@ -109,7 +119,8 @@ def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
     theta_min = float(vector[PARAMETER_INDEX["theta_min_ao"]])
     a_closed = a_base * area_ratio_of_angle(theta_min, theta_ref)
     if not (a_closed < area_cm2 <= a_base * (1 + 1e-12)):
-        raise InputError("area", f"in ({a_closed:.2g}, {a_base:.4g}] cm2 (above the area of "
+        raise InputError("area", f"in ({bound_text(a_closed, up=True)}, "
+                         f"{bound_text(a_base, up=False)}] cm2 (above the area of "
                          f"the closed stop theta_min_ao = {theta_min:g} deg, at most A_base of "
                          f"a {d_base:g} mm valve)", area_cm2)
     set_opening_ratio(vector, min(area_cm2 / a_base, 1.0))

@@ -684,3 +684,25 @@ def test_an_unwritable_home_adds_no_lines_before_the_error(tmp_path, small_sever
     # exit 2 where access() refuses /proc up front (not root), 1 where only creating fails
     assert result.returncode in (1, 2) and len(lines) == 1, lines
     assert lines[0].startswith("popsim: error: ") and "/proc" in lines[0]
+
+
+@pytest.mark.slow  # compiles the kernels into an empty cache on purpose
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_compile_ends_the_run(tmp_path, signum):
+    """A signal while Numba compiles used to land inside LLVM's callbacks, where Python printed
+    it and the run went on (issue 37, D21); and the run said finished chunks were kept when
+    there were none."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.Popen([sys.executable, "-m", "popsim", "cohort", "--n", "20", "--grade",
+                             "mild", "--out", "c.parquet"], cwd=tmp_path, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    assert "compiling the kernels" in proc.stderr.readline() + proc.stderr.readline()
+    time.sleep(3.0)
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 10.0
+    assert "interrupted before any of the chunks was finished: nothing was saved" in err
+    assert "Exception ignored" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
