@@ -8,13 +8,15 @@ releases the GIL (nogil): a Dask worker running a partition still answers its sc
 import numpy as np
 from numba import njit, prange
 
+from popsim.kernels.jit import ERROR_MODEL
+
 from popsim.kernels import layout as L
 from popsim.kernels.integrate import N_WAVE_COLUMNS, integrate_member
 from popsim.kernels.summary import N_SUMMARIES
 from popsim.kernels.bundles import Outputs, Waveform, members_first
 
 
-@njit(parallel=True, cache=True, nogil=True)
+@njit(error_model=ERROR_MODEL, parallel=True, cache=True, nogil=True)
 def simulate_cohort(params, valve_model, method, controls, starts, outputs, workspace):
     """Integrate every column of params[parameter, member] (see integrate_member), member m
     from the state starts[m] (NaN first entry: the paper's start), in its slice of workspace

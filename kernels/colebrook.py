@@ -11,6 +11,8 @@ import math
 
 from numba import njit
 
+from popsim.kernels.jit import ERROR_MODEL
+
 LN10 = math.log(10.0)
 LN_COLEBROOK_CONSTANT_SQUARED = 2.0 * math.log(2.51)
 
@@ -31,13 +33,13 @@ def _laminar_limit():
 X_LAMINAR_LIMIT, REYNOLDS_LAMINAR_LIMIT = _laminar_limit()  # ~4.022, ~1035.2
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def colebrook_reynolds(x):
     """Re at which smooth Colebrook gives 1/sqrt(f) = x: Re = 2.51 x 10^(x/2), eq. colebrook [-]."""
     return 2.51 * x * math.exp(0.5 * LN10 * x)
 
 
-@njit(cache=True)
+@njit(error_model=ERROR_MODEL, cache=True)
 def colebrook_friction_factor(reynolds):
     """Darcy friction factor f of smooth Colebrook-White at Re, eq. colebrook [-].
 
@@ -53,7 +55,7 @@ def colebrook_friction_factor(reynolds):
     return 1.0 / (x * x)
 
 
-@njit(cache=True)
+@njit(error_model=ERROR_MODEL, cache=True)
 def friction_factor(reynolds):
     """f = 64/Re below Re*, smooth Colebrook above (MODEL.md, Friction factor) [-]."""
     if reynolds < REYNOLDS_LAMINAR_LIMIT:
@@ -61,7 +63,7 @@ def friction_factor(reynolds):
     return colebrook_friction_factor(reynolds)
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def solve_reynolds(k_geometric, friction_length, target, x_guess, log_q_guess):
     """Re solving (k_geometric + f(Re) friction_length) Re^2 = target, and its x = 1/sqrt(f).
 

@@ -6,19 +6,19 @@ import math
 import numpy as np
 from numba import njit
 
-from popsim.kernels.jit import hot_kernel
+from popsim.kernels.jit import ERROR_MODEL, hot_kernel
 
 from popsim.kernels import layout as L
 from popsim.kernels.valves import PASCAL_PER_MMHG
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def cusp_mass(d_base, cusp_height, cusp_thickness, cusp_density):
     """m = pi d_base H_cusp t_cusp rho_cusp, below eq. new_motion_2 [kg] (SI inputs)."""
     return math.pi * d_base * cusp_height * cusp_thickness * cusp_density
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def cusp_moment_of_inertia(mass, cusp_height, cusp_thickness):
     """I_o = m/12 (H^2 - t^2) + m L_bar^2 with L_bar = H/2, eq. new_motion_3 as printed
     [kg m^2]."""
@@ -27,7 +27,7 @@ def cusp_moment_of_inertia(mass, cusp_height, cusp_thickness):
         + mass * lever * lever
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def geometric_leaflet_gain(area_base, cusp_height, inertia):
     """133.3 A_base L_bar / I_o, the valve-3 angular acceleration per mmHg at theta = 0,
     eq. new_motion_2 [rad/(s^2 mmHg)]."""

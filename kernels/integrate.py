@@ -21,7 +21,7 @@ from popsim.kernels.cycle import (
     EXTRAPOLATION_MIN_CHANGE, extrapolate_to_cycle, record_beat_start,
 )
 from popsim.kernels.events import handle_stops, initial_holds
-from popsim.kernels.jit import hot_kernel
+from popsim.kernels.jit import ERROR_MODEL, hot_kernel
 from popsim.kernels.observers import observe_point, observe_step
 from popsim.kernels.rhs import volumes_nonnegative
 from popsim.kernels.stepper import (
@@ -93,7 +93,7 @@ def fill_breakpoints(p, c, out):
     return n
 
 
-@njit(cache=True)
+@njit(error_model=ERROR_MODEL, cache=True)
 def beat_breakpoints(p, c):
     """fill_breakpoints as a new array, for callers outside the step loop."""
     out = np.empty(N_BREAKPOINTS)
@@ -196,7 +196,7 @@ def integrate_beat(p, valve_model, method, controls, workspace, n_breakpoints, h
     return L.STATUS_OK, h, n_trail
 
 
-@njit(cache=True, nogil=True)
+@njit(error_model=ERROR_MODEL, cache=True, nogil=True)
 def simulate_member(p, valve_model, method, controls, y_start, outputs, waveform, workspace):
     """integrate_member for one member, whose outputs and workspace are a cohort of one
     (kernels/bundles.py, members first). It releases the GIL (nogil), so a caller waiting on
@@ -205,7 +205,7 @@ def simulate_member(p, valve_model, method, controls, y_start, outputs, waveform
                      waveform, members_first(workspace, 0))
 
 
-@njit(cache=True)
+@njit(error_model=ERROR_MODEL, cache=True)
 def integrate_member(p, valve_model, method, controls, y_start, outputs, waveform, workspace):
     """Simulate one member to the end of its last beat, allocating nothing: ``workspace``
     (kernels/workspace.py, a Workspace) is one member's slice, passed in.

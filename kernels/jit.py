@@ -11,6 +11,12 @@ they cost the loop 6-8% (docs/performance.md, "The main job across commits").
 
 from numba import njit
 
-kernel = njit(cache=True)
-hot_kernel = njit(cache=True, _nrt=False)
-hot_part = njit(cache=True, _nrt=False, inline="always")
+# Division by zero gives inf or NaN, as IEEE arithmetic does, instead of raising: a member
+# whose parameters divide by zero somewhere (an extreme but allowed value) then fails with a
+# non-finite status, flagged in its row, where a raised ZeroDivisionError would end the
+# whole cohort's call.
+ERROR_MODEL = "numpy"
+
+kernel = njit(cache=True, error_model=ERROR_MODEL)
+hot_kernel = njit(cache=True, _nrt=False, error_model=ERROR_MODEL)
+hot_part = njit(cache=True, _nrt=False, inline="always", error_model=ERROR_MODEL)

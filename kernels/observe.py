@@ -5,6 +5,8 @@ import math
 import numpy as np
 from numba import njit
 
+from popsim.kernels.jit import ERROR_MODEL
+
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants
 from popsim.kernels.rhs import rhs
@@ -16,7 +18,7 @@ N_PER_VALVE = 5
 N_OBSERVABLES = L.N_AUX + N_PER_VALVE * L.N_VALVES
 
 
-@njit(cache=True)
+@njit(error_model=ERROR_MODEL, cache=True)
 def observe_rows(wave, n_rows, p, valve_model, out):
     """For each recorded row (t, state, hold flags) the right-hand-side outputs and, per valve,
     the valve-3 loss coefficients K_c, K_f, K_se, the friction factor and the vena-contracta

@@ -10,7 +10,7 @@ import math
 
 from numba import njit
 
-from popsim.kernels.jit import hot_kernel
+from popsim.kernels.jit import ERROR_MODEL, hot_kernel
 
 from popsim.kernels import layout as L
 from popsim.kernels.heart import chamber_pressure, elastances
@@ -20,7 +20,7 @@ from popsim.kernels.valves import (
 )
 from popsim.kernels.vessels import compliance_pressure_rate, inertance_flow_rate, resistive_flow
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def clipped_angle(theta, c, valve):
     """theta clipped to the valve's stops: Runge-Kutta stages probe states past the stops, and
     the area and loss laws are only defined between them (MODEL.md, Area ratio)."""
@@ -55,7 +55,7 @@ def update_leaflet_geometry(valve, theta, valve_model, c, cache):
         cache[valve, L.CACHE_K_GEOMETRIC] = 1.0  # eq. k_semilunar (AV): K_f + 1
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
     """Flow through one valve [mL/s]; writes its area ratio, Reynolds number and K_t to aux."""
     if not L.HAS_LEAFLETS[valve_model]:  # a fixed orifice, open while dP > 0
@@ -85,7 +85,7 @@ def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
     return q
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def forward_velocity_squared(q, area_ratio_, area_base):
     """v^2 of the vena-contracta velocity v = Q / (A_base A_r) while the flow is forward, else
     0 [m^2/s^2] (Q in mL/s, A_base in m^2). Continuous in time: v goes to 0 with Q at opening
@@ -96,7 +96,7 @@ def forward_velocity_squared(q, area_ratio_, area_base):
     return v * v
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def valve_pressure_differences(t, y, p, c, out, row):
     """Chamber pressures and dP = P_in - P_out of AO, MI, PO, TI into out (aux layout)."""
     e_la, e_lv, e_ra, e_rv = elastances(t, p, c)
@@ -114,7 +114,7 @@ def valve_pressure_differences(t, y, p, c, out, row):
     out[row, L.AUX_DP_TI] = p_ra - p_rv
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
     """dy/dt of one member at beat-local time t into dydt[row]; aux[row] receives pressures,
     flows and valve terms. (Rows of 2-D arrays rather than 1-D views: a view per call costs
@@ -171,7 +171,7 @@ def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
                 c[L.LEAFLET_GAIN_AO + v], aux[row, L.AUX_DP + v], y[i])
 
 
-@njit(cache=True)
+@njit(error_model=ERROR_MODEL, cache=True)
 def volumes_nonnegative(y):
     """Every chamber volume [mL] at or above zero. Vessel pressures are not asked: from the
     paper's start (every vessel at 1 mmHg, 800 mL in the LV) the veins pass below zero in

@@ -10,7 +10,7 @@ import math
 
 from numba import njit
 
-from popsim.kernels.jit import hot_kernel, hot_part
+from popsim.kernels.jit import ERROR_MODEL, hot_kernel, hot_part
 
 from popsim.kernels import layout as L
 from popsim.kernels.error_norm import step_error_norm
@@ -98,7 +98,7 @@ def evaluate_rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
     rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache)
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def dense_weight(tab_dense, i, tau):
     """b_i(tau) = sum_m dense[i, m] tau^(m+1) of the continuous extension."""
     return tau * (tab_dense[i, 0] + tau * (tab_dense[i, 1] + tau * (

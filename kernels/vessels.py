@@ -6,14 +6,16 @@ the arteries (they carry the arterial flow); veins are R-C segments draining int
 
 from numba import njit
 
+from popsim.kernels.jit import ERROR_MODEL
 
-@njit(cache=True, inline="always")
+
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def compliance_pressure_rate(inflow, outflow, compliance):
     """C dP/dt = Q_in - Q_out, eqs. AS_P, PS_P, SAT_P, PAT_P, SVN_P, PVN_P [mmHg/s]."""
     return (inflow - outflow) / compliance
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def inertance_flow_rate(p_in, p_out, resistance, flow, inertance):
     """L dQ/dt = P_in - P_out - R Q, eqs. AS_flow, PS_flow, SAT_flow, PAT_flow [mL/s^2].
 
@@ -22,7 +24,7 @@ def inertance_flow_rate(p_in, p_out, resistance, flow, inertance):
     return (p_in - p_out - resistance * flow) / inertance
 
 
-@njit(cache=True, inline="always")
+@njit(error_model=ERROR_MODEL, cache=True, inline="always")
 def resistive_flow(p_in, p_out, resistance):
     """Q R = P_in - P_out, eqs. SVN_Q and its pulmonary twin [mL/s]."""
     return (p_in - p_out) / resistance

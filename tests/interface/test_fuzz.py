@@ -86,6 +86,7 @@ COMMON = [
     option("--scheduler", st.sampled_from(["local", "x"])),
     SETS.map(lambda pairs: flatten(["--set", p] for p in pairs)),
     option("--out", OUT),
+    st.sampled_from([[], ["--overwrite"]]),
     st.just(["--quiet"]),
 ]
 COHORT = st.tuples(st.just(["cohort"]), junk_integer(1, 3).map(lambda n: ["--n", n]),
@@ -143,6 +144,8 @@ def check_outcome(args: list[str]) -> None:
                 json.loads(stdout)  # strict JSON: no NaN, no Infinity
             return
         written = [p for p in after if p.endswith(".parquet") and (folder / p).is_file()]
+        if not written and "--overwrite" in args:  # an earlier file replaced, by request
+            written = [args[args.index("--out") + 1]]
         assert written, (args, after)
         assert pq.read_metadata(folder / written[0]).num_rows >= 1
 
@@ -476,6 +479,60 @@ def test_fuzz_python_api_with_numpy_scalars(n, seed, chunk_size, max_beats):
             return
         assert len(frame) == int(n) and len(popsim.read(out)) == int(n)
         assert sorted(os.listdir(name)) == ["a.parquet"]
+
+
+JUNK_ARGUMENT = st.sampled_from([None, 1.5, "2", -1, 0, True, [1], {"a": 1}, math.nan, b"x",
+                                 2 ** 70, "", object()])
+
+
+@given(threads=st.one_of(st.just(1), JUNK_ARGUMENT),
+       spec=st.one_of(st.sampled_from([None, "nominal_adult_aortic_stenosis",
+                                       "nominal_adult_aortic_stenosis.toml", "no_such",
+                                       "/dev/zero"]), JUNK_ARGUMENT),
+       resume=st.booleans(), out=st.sampled_from([None, "a.parquet", "old.parquet"]),
+       overwrite=st.booleans())
+def test_fuzz_python_api_argument_types(threads, spec, resume, out, overwrite):
+    """popsim.cohort's arguments of any type: rows, or an InputError in one line before any
+    work; never a TypeError from inside, never an earlier result replaced unasked."""
+    import popsim
+    with tempfile.TemporaryDirectory() as name:
+        old = Path(name) / "old.parquet"
+        pq.write_table(pq.read_table(small_table()), old)
+        before = old.read_bytes()
+        path = None if out is None else Path(name) / out
+        try:
+            frame = popsim.cohort(n=1, grade="mild", valve="M1", threads=threads, spec=spec,
+                                  resume=resume, out=path, overwrite=overwrite)
+        except InputError as err:
+            assert str(err).strip() and "\n" not in str(err)
+            assert sorted(os.listdir(name)) == ["old.parquet"] and old.read_bytes() == before
+            return
+        assert len(frame) == 1
+        assert overwrite or resume or old.read_bytes() == before
+
+
+@given(parameters=st.one_of(
+    JUNK_ARGUMENT, st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=90),
+    st.integers(0, len(PARAMETER_NAMES) - 1).flatmap(
+        lambda i: st.floats(allow_nan=True, allow_infinity=True).map(
+            lambda x: _default_with(i, x)))))
+def test_fuzz_python_api_parameter_vectors(parameters):
+    """popsim.simulate(parameters=...) with any vector: a result, or an InputError naming a
+    parameter or the vector; never a run of a vector --set would refuse."""
+    import popsim
+    try:
+        result = popsim.simulate(parameters=parameters, beats=2)
+    except InputError as err:
+        assert str(err).strip() and "\n" not in str(err)
+        return
+    assert result.status in ("ok", "failed")
+
+
+def _default_with(index: int, value: float):
+    from popsim.model.parameters import default_vector
+    vector = default_vector()
+    vector[index] = value
+    return vector
 
 
 def test_the_fuzz_profiles_are_registered():

@@ -173,3 +173,17 @@ def test_the_kernels_thread_runs_on_the_callers_thread_count():
             assert call_interruptibly(numba.get_num_threads) == 2
     finally:
         numba.set_num_threads(before)
+
+
+def test_a_division_by_zero_fails_its_member_not_the_cohort():
+    """An allowed but extreme parameter (theta_reference 1e-30 deg: 1 - cos theta is 0; blood
+    viscosity 1e-300) divides by zero: the member fails with a non-finite state and the
+    others run (found by the fuzz of popsim.simulate(parameters=...); it raised a SystemError
+    from the cohort kernel)."""
+    from popsim.model.parameters import PARAMETER_INDEX
+
+    params = _cohort_params()[:, :3].copy()
+    params[PARAMETER_INDEX["theta_reference"], 1] = 1e-30
+    params[PARAMETER_INDEX["blood_viscosity"], 2] = 1e-300
+    out = run_cohort(params, L.M3, SolverSettings(), 2, 2, 0.0)
+    assert out["status"].tolist() == [L.STATUS_OK, L.STATUS_NONFINITE, L.STATUS_NONFINITE]
