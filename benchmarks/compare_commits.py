@@ -88,6 +88,7 @@ def run(tree: Path | None, n: int, out: Path, threads: int | None) -> float:
         environment["PYTHONPATH"] = str(tree.resolve())
     if threads:
         environment["NUMBA_NUM_THREADS"] = str(threads)
+    out.unlink(missing_ok=True)  # the round before's: popsim replaces no result unasked
     start = time.perf_counter()
     subprocess.run(command(tree, n, out), check=True, env=environment, cwd=tree or REPOSITORY,
                    stdout=subprocess.DEVNULL)

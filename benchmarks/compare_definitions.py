@@ -24,6 +24,7 @@ import popsim
 
 
 def run(spec: str, n: int, out: Path) -> float:
+    out.unlink(missing_ok=True)  # the round before's: popsim replaces no result unasked
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "popsim", "cohort", "--n", str(n), "--grade",
                     "severe", "--seed", "1", "--quiet", "--spec", spec, "--out", str(out)],

@@ -25,7 +25,7 @@ from scipy import optimize, special
 from popsim.calibration.population import PopulationFit
 from popsim.cohorts.copula import cholesky_factor, normal_quantile, truncated_cdf
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, parse_spec
-from popsim.errors import InputError
+from popsim.errors import InputError, RunFailed
 from popsim.analysis.statistics import weighted_mean_sd
 
 FAMILIES = ("normal", "lognormal")
@@ -158,19 +158,31 @@ def by_sex(dist: ParameterDistribution) -> bool:
                if not (math.isnan(a) and math.isnan(b)))
 
 
+SCORE_CLIP = 1e-12  # F(x) kept in [SCORE_CLIP, 1 - SCORE_CLIP]: scores within +-7.03
+
+
 def normal_scores(dist: ParameterDistribution, male: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Phi^-1(F(x)) under a fitted truncated marginal: the coordinates of the copula."""
-    return normal_quantile(truncated_cdf(dist, male, x))
+    """Phi^-1(F(x)) under a fitted truncated marginal: the coordinates of the copula. A member
+    at or past the fitted marginal's truncation (F of 0 or 1, which the wide range allows) has
+    a finite score at the edge: an infinite one would make every correlation with it
+    infinite."""
+    return normal_quantile(np.clip(truncated_cdf(dist, male, x), SCORE_CLIP, 1 - SCORE_CLIP))
 
 
-def fit_copula(scores: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The weighted correlation matrix of normal scores [member, name], rounded to
-    CORRELATION_DIGITS, small entries set to 0, shrunk towards the identity until it is
-    positive definite."""
+def fit_copula(scores: np.ndarray, w: np.ndarray, names) -> np.ndarray:
+    """The weighted correlation matrix of normal scores [member, name] (the names of its
+    columns), rounded to CORRELATION_DIGITS, small entries set to 0, shrunk towards the
+    identity until it is positive definite; RunFailed where the weights leave a name no
+    spread (no correlation is defined)."""
     w = np.asarray(w, dtype=float) / np.sum(w)
     centred = scores - w @ scores
     covariance = (centred * w[:, None]).T @ centred
     sd = np.sqrt(np.diag(covariance))
+    if not (np.isfinite(covariance).all() and (sd > 0).all()):
+        flat = [name for name, s in zip(names, sd) if not s > 0] or list(names)
+        raise RunFailed("the targets cannot be met from this wide cohort: its weights leave "
+                        "no spread in " + ", ".join(flat) + " (a wider cohort, or targets "
+                        "nearer what it draws, would)")
     r = covariance / np.outer(sd, sd)
     r = np.round(r, CORRELATION_DIGITS)
     r[np.abs(r) < MIN_CORRELATION] = 0.0
@@ -215,7 +227,8 @@ def fit_definition(wide: CohortSpec, table: pd.DataFrame, fit: PopulationFit,
     for name in coupled:  # body size keeps its marginal; only its correlations are fitted
         scores.append(normal_scores(drawn[name], male, table[name].to_numpy(float)[rows]))
     copula_names = names + coupled
-    correlation = fit_copula(np.column_stack(scores), w) if len(copula_names) > 1 else \
+    correlation = fit_copula(np.column_stack(scores), w, copula_names) \
+        if len(copula_names) > 1 else \
         np.eye(1)
     share = float(np.sum(w * male) / np.sum(w)) if male_fraction_wanted else None
     text = definition_text(wide, marginals, copula_names, correlation, share, provenance)

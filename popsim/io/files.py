@@ -144,6 +144,12 @@ def _name_that_fits(path: Path) -> str:
     return name
 
 
+def disk_full(err: OSError) -> bool:
+    """Whether ``err`` is a full disk or quota (Arrow's errors carry it in their text)."""
+    return err.errno in (errno.ENOSPC, errno.EDQUOT) or any(
+        words in str(err) for words in ("No space left on device", "Disk quota exceeded"))
+
+
 @contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to, renamed into place when the block ends
@@ -160,7 +166,7 @@ def atomic_path(path: Path) -> Iterator[Path]:
         os.replace(tmp, path)
     except OSError as err:
         Path(tmp).unlink(missing_ok=True)
-        if err.errno in (errno.ENOSPC, errno.EDQUOT):
+        if disk_full(err):
             raise RunFailed(f"cannot write {path}: the disk holding {path.parent.resolve()} is "
                             f"full ({err.strerror}); nothing there was replaced") from None
         raise

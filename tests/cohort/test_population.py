@@ -795,3 +795,23 @@ def test_a_correlation_matrix_singular_to_rounding_is_refused():
                                          r"-?\d.*e-1\d: one parameter is, or nearly is, a "
                                          r"linear function of others\)"):
         parse_spec(text)
+
+
+def test_a_copula_from_weights_without_spread_says_so():
+    """Targets the wide cohort cannot meet put all weight on members at a marginal's edge:
+    their normal scores were infinite, and the fitted definition said "correlations[0].r must
+    be a number in (-1, 1) (got -inf)", an entry the user never wrote (issue 37, D07)."""
+    from popsim.calibration.definition import SCORE_CLIP, fit_copula, normal_scores
+    from popsim.errors import RunFailed
+
+    wide = load_spec(DEFAULT_SPEC.with_name("wide_adult_aortic_stenosis.toml"))
+    dist = next(d for d in wide.parameters if d.name == "lv_es")
+    male = np.array([True, False, True])
+    edge = np.array([dist.low[0], dist.high[1], dist.high[0] * 2])
+    scores = normal_scores(dist, male, edge)
+    edge_score = -normal_quantile(np.array([SCORE_CLIP]))[0]  # 7.03; 1 - SCORE_CLIP rounds
+    assert np.isfinite(scores).all() and np.abs(scores).max() < edge_score * (1 + 1e-6)
+    one_member = np.array([1.0, 0.0, 0.0])
+    with pytest.raises(RunFailed, match=r"cannot be met from this wide cohort: its weights "
+                                        r"leave no spread in lv_es, c_sat"):
+        fit_copula(np.column_stack([scores, scores]), one_member, ["lv_es", "c_sat"])
