@@ -120,6 +120,13 @@ def _size(entry, where: str) -> ProsthesisSize:
                           _text(entry, "eoa_source", where), internal_source)
 
 
+def _choice(value, choices, field: str) -> str:
+    """``value`` where it is one of ``choices`` (a text), else an InputError naming field."""
+    if not (isinstance(value, str) and value in choices):
+        raise InputError(field, "one of " + ", ".join(choices), value)
+    return value
+
+
 def parse_catalogue(text: str, name: str, where: str = "catalogue") -> Prosthesis:
     """A family's TOML text, checked in full."""
     try:
@@ -140,17 +147,10 @@ def parse_catalogue(text: str, name: str, where: str = "catalogue") -> Prosthesi
     for key in ("name", "label"):
         if key in head and (not isinstance(head[key], str) or not head[key].strip()):
             raise InputError(f"{where}.prosthesis.{key}", "a text", head[key])
-    kind = head.get("kind")
-    if kind not in KINDS:
-        raise InputError(f"{where}.prosthesis.kind", "one of " + ", ".join(KINDS), kind)
-    sizing = head.get("sizing")
-    if sizing not in SIZING_MEASURES:
-        raise InputError(f"{where}.prosthesis.sizing", "one of " + ", ".join(SIZING_MEASURES),
-                         sizing)
-    overlap = head.get("overlap", "larger")
-    if overlap not in OVERLAP_RULES:
-        raise InputError(f"{where}.prosthesis.overlap", "one of " + ", ".join(OVERLAP_RULES),
-                         overlap)
+    kind = _choice(head.get("kind"), KINDS, f"{where}.prosthesis.kind")
+    sizing = _choice(head.get("sizing"), SIZING_MEASURES, f"{where}.prosthesis.sizing")
+    overlap = _choice(head.get("overlap", "larger"), OVERLAP_RULES,
+                      f"{where}.prosthesis.overlap")
     entries = data.get("sizes")
     if not isinstance(entries, list) or not entries:
         raise InputError(f"{where}.sizes", "one [[sizes]] table per size, at least one")

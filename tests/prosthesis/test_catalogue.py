@@ -132,3 +132,15 @@ def test_the_reading_is_the_continuity_equation_not_the_opening():
     raw = np.trapezoid(q, t) / (100 * np.trapezoid(v, t))
     assert raw < 0.995 * 1.7
     assert read_area(condition_vector(size, "area", 1.7), "M3") == pytest.approx(1.7, rel=1e-3)
+
+
+@pytest.mark.parametrize("key", ["kind", "sizing", "overlap"])
+def test_a_choice_given_as_a_table_is_refused_naming_it(key):
+    """`sizing = {"female" = 0}` raised a TypeError (a dict is not hashable) from the
+    membership test (found by the long fuzz of mutated catalogues, issue 37)."""
+    text = shipped_catalogues()["evolut_pro"].read_text()
+    line = next(line for line in text.splitlines() if line.startswith(f"{key} = ")) \
+        if key != "overlap" else 'overlap = "larger"'
+    mutated = text.replace(line, f'{key} = {{"female" = 0, "male" = 0}}')
+    with pytest.raises(InputError, match=rf"prosthesis\.{key} must be one of"):
+        parse_catalogue(mutated, "fuzz")
