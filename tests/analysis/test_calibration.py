@@ -427,7 +427,7 @@ def gaussian_model(measurements=()):
 
 
 def test_a_chain_too_short_for_emcees_rule_is_warned_of_and_says_so():
-    """issue 37, U2: 20 steps gave a posterior with no word on its convergence."""
+    """A 20-step chain is warned of; a long one is not."""
     from popsim.calibration.patient import AUTOCORRELATION_LENGTHS
     from popsim.errors import PopsimWarning
 
@@ -447,7 +447,7 @@ def test_a_chain_too_short_for_emcees_rule_is_warned_of_and_says_so():
 
 def test_posterior_draws_are_thinned_and_distinct():
     """No member twice: a rejected move repeats a walker's state, and the written members
-    were drawn with replacement from such a chain (issue 37, U2: 168 of 240 duplicates)."""
+    were drawn with replacement from such a chain."""
     posterior = sample_posterior(gaussian_model(), walkers=8, steps=400, seed=1)
     draws = posterior.draws()
     assert len(np.unique(draws, axis=0)) == len(draws)

@@ -444,7 +444,7 @@ def test_compiling_the_kernels_is_said_once_with_its_time(monkeypatch):
 def test_the_memory_check_covers_the_fitted_starts_peak():
     """The fitted start's per-member temporaries (a row of the quadratic design matrix, the
     features, the predicted and conformed states, beside the parameters) fit in MEMBER_BYTES
-    with room to spare (issue 37, D19: 2,048 bytes admitted cohorts that needed 4,451)."""
+    with room to spare."""
     from popsim.kernels import layout
     from popsim.virtual_cohort.members import MEMBER_BYTES
 

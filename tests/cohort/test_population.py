@@ -489,12 +489,12 @@ def test_calibrate_definition_writes_a_definition_with_its_provenance(small_wide
                             "--iterations", "1", "--members", "40", "--quiet", "--resume"],
                            tmp_path)
     assert code == 0, err
-    # a resume with other settings is refused, naming them (issue 37, D05)
+    # a resume with other settings is refused, naming them
     code, _, err = run_cli(["calibrate", "definition", small_wide, "--targets",
                             "seas.toml", "--out", "fitted.toml", "--iterations", "1",
                             "--members", "30", "--quiet", "--resume"], tmp_path)
     assert code == 2 and "members: 40 then, 30 now" in err, err
-    # a damaged iteration cohort is computed again on --resume (D16)
+    # a damaged iteration cohort is computed again on --resume
     (cohort,) = (tmp_path / "fitted.toml.iterations").glob("cohort-1-*.parquet")
     cohort.write_bytes(cohort.read_bytes()[:100])
     code, _, err = run_cli(["calibrate", "definition", small_wide, "--targets",
@@ -506,8 +506,8 @@ def test_calibrate_definition_writes_a_definition_with_its_provenance(small_wide
 
 
 def test_calibrate_definition_shares_members_over_the_grades(small_wide, tmp_path):
-    """--members counts every member of an iteration, whatever the wide file's grades
-    (issue 37, D08): 20 members of a grade-all wide file are 4 a grade, not 20."""
+    """--members counts every member of an iteration, whatever the wide file's grades: 20
+    members of a grade-all wide file are 4 a grade, not 20."""
     from popsim.calibration.definition_run import DefinitionRun
 
     (tmp_path / "seas.toml").write_text(_without_selection("seas_low_gradient_severe"))
@@ -522,8 +522,8 @@ def test_calibrate_definition_shares_members_over_the_grades(small_wide, tmp_pat
 
 
 def test_calibrate_definition_refuses_what_it_would_fail_on_later(small_wide, tmp_path):
-    """Before any cohort runs (issue 37): --members below what the targets need (D06), wide
-    files of two valve models (D09), a file where OUT.iterations/ goes (D16)."""
+    """Before any cohort runs: --members below what the targets need, wide
+    files of two valve models, a file where OUT.iterations/ goes."""
     import shutil
 
     import pyarrow.parquet as pq
@@ -547,7 +547,7 @@ def test_calibrate_definition_refuses_what_it_would_fail_on_later(small_wide, tm
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "f.toml.iterations", "m3.parquet", "seas.toml", "wide.parquet"]
     # another calibration writing f.toml holds its lock: refused by name, even for --resume
-    # (D20)
+    #
     import json
     import os
     import socket
@@ -786,7 +786,7 @@ def test_a_cohort_of_a_paper_case_draws_from_the_nominal_definition(tmp_path):
 def test_a_correlation_matrix_singular_to_rounding_is_refused():
     """r(a,c) = r(a,b) r(b,c) + sqrt(1 - r(a,b)^2) sqrt(1 - r(b,c)^2) makes c a linear function
     of a and b: eigenvalues of about 1e-16, which Cholesky still factors, and a posterior's
-    chain that cannot move (issue 37, D14)."""
+    chain that cannot move."""
     text = load_spec(NOMINAL_SPEC).text + "".join(
         f'\n[[correlations]]\nbetween = ["{a}", "{b}"]\nr = {r}\n'
         for a, b, r in (("lv_es", "c_sat", 0.6), ("c_sat", "r_sar", 0.8),
@@ -800,7 +800,7 @@ def test_a_correlation_matrix_singular_to_rounding_is_refused():
 def test_a_copula_from_weights_without_spread_says_so():
     """Targets the wide cohort cannot meet put all weight on members at a marginal's edge:
     their normal scores were infinite, and the fitted definition said "correlations[0].r must
-    be a number in (-1, 1) (got -inf)", an entry the user never wrote (issue 37, D07)."""
+    be a number in (-1, 1) (got -inf)", an entry the user never wrote."""
     from popsim.calibration.definition import SCORE_CLIP, fit_copula, normal_scores
     from popsim.errors import RunFailed
 

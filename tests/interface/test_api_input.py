@@ -1,4 +1,4 @@
-"""The Python API checks what it is given as the command line does (issue 37, D04, D17, D18):
+"""The Python API checks what it is given as the command line does:
 a clear InputError naming the argument, before any work."""
 
 import json
@@ -48,7 +48,7 @@ def test_the_api_refuses_arguments_of_the_wrong_type_by_name(call, words):
 
 
 def test_crafted_metadata_is_read_as_damaged_not_as_a_crash(tmp_path):
-    """A results file whose popsim.request is JSON nested 100,000 deep (issue 37, D17)."""
+    """A results file whose popsim.request is JSON nested 100,000 deep."""
     deep = "[" * 100_000 + "]" * 100_000
     path = tmp_path / "crafted.parquet"
     table = pa.table({"x": [1.0]}).replace_schema_metadata({"popsim.request": deep})

@@ -690,7 +690,7 @@ def test_an_unwritable_home_adds_no_lines_before_the_error(tmp_path, small_sever
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_the_compile_ends_the_run(tmp_path, signum):
     """A signal while Numba compiles used to land inside LLVM's callbacks, where Python printed
-    it and the run went on (issue 37, D21); and the run said finished chunks were kept when
+    it and the run went on; and the run said finished chunks were kept when
     there were none."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     proc = subprocess.Popen([sys.executable, "-m", "popsim", "cohort", "--n", "20", "--grade",

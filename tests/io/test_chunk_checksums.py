@@ -1,6 +1,5 @@
 """A saved chunk is kept on resume only if it is the chunk that was saved: its SHA-256 is
-recorded when it is in place (issue 37, D15: one bit flipped in a data page was used
-without notice)."""
+recorded when it is in place."""
 
 import numpy as np
 import pyarrow as pa

@@ -1,4 +1,4 @@
-"""A lock never outlives the writer that failed to fill it (issue 37, D12)."""
+"""A lock never outlives the writer that failed to fill it."""
 
 import errno
 import os

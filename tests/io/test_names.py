@@ -1,6 +1,5 @@
-"""Names the file system or Arrow might misread: a colon is a file's name, never a URI
-(issue 37, D11), and a name longer than the file system takes is refused in one line naming
-the option (D10)."""
+"""Names the file system or Arrow might misread: a colon is a file's name, never a URI, and
+a name longer than the file system takes is refused in one line naming the option."""
 
 import shutil
 
@@ -55,14 +54,14 @@ def test_a_name_longer_than_the_file_system_takes_is_refused(tmp_path, small_coh
      "'heart_rate')"),
 ])
 def test_a_misspelt_choice_or_parameter_is_answered_with_the_nearest(tmp_path, args, line):
-    """One line in popsim's words, with the nearest name (issue 37, U4)."""
+    """One line in popsim's words, with the nearest name."""
     code, out, err = run_cli(args, cwd=tmp_path)
     assert code == 2 and err.strip().splitlines() == [f"popsim: error: {line}"]
 
 
 def test_a_shipped_definitions_file_name_resolves_as_its_name(tmp_path):
     """--spec wide_adult_aortic_stenosis.toml, as calibrate population -h shows it, is the
-    shipped file where no file of that name is here (issue 37, U3)."""
+    shipped file where no file of that name is here."""
     from popsim.calibration.targets import load_targets
     from popsim.cohorts.spec import load_spec
 
@@ -76,8 +75,7 @@ def test_a_shipped_definitions_file_name_resolves_as_its_name(tmp_path):
 
 @pytest.mark.parametrize("option", ["--spec", "--targets"])
 def test_a_device_or_a_large_file_is_refused_before_it_is_read(tmp_path, small_cohort, option):
-    """A definition, targets or patient file is read only as a regular file of at most 4 MiB
-    (issue 37, D22: /dev/zero filled the memory)."""
+    """A definition, targets or patient file is read only as a regular file of at most 4 MiB."""
     big = tmp_path / "big.toml"
     big.write_text("# " + "x" * (4 * 2 ** 20))
     shutil.copy(small_cohort, tmp_path / "c.parquet")

@@ -80,8 +80,7 @@ def test_the_api_refuses_an_existing_result_without_overwrite(tmp_path, small_co
 
 
 def test_a_targets_file_is_not_the_fitted_definitions_output(tmp_path, small_cohort):
-    """calibrate definition --targets T --out T would replace the targets by the definition
-    (issue 37, D01)."""
+    """calibrate definition --targets T --out T would replace the targets by the definition."""
     shutil.copy(small_cohort, tmp_path / "c.parquet")
     targets = tmp_path / "t.toml"
     targets.write_text("[population]\nname = 'mine'\n")
@@ -94,7 +93,7 @@ def test_a_targets_file_is_not_the_fitted_definitions_output(tmp_path, small_coh
 
 def test_a_figure_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     """A full disk while a figure is written leaves the earlier figure whole and says so in
-    one line (issue 37, D02 and D13)."""
+    one line."""
     from matplotlib.figure import Figure
 
     from popsim.plots.figures import save

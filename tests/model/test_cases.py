@@ -4,8 +4,7 @@ import pytest
 
 
 def test_an_area_refusal_allows_only_areas_that_are_allowed():
-    """The bounds are rounded inward: 4.792 was refused by a message allowing (.., 4.792]
-    (issue 37, D21)."""
+    """The bounds are rounded inward: 4.792 was refused by a message allowing (.., 4.792]."""
     import re
 
     from popsim.errors import InputError

@@ -137,7 +137,7 @@ def test_the_reading_is_the_continuity_equation_not_the_opening():
 @pytest.mark.parametrize("key", ["kind", "sizing", "overlap"])
 def test_a_choice_given_as_a_table_is_refused_naming_it(key):
     """`sizing = {"female" = 0}` raised a TypeError (a dict is not hashable) from the
-    membership test (found by the long fuzz of mutated catalogues, issue 37)."""
+    membership test (found by the long fuzz of mutated catalogues)."""
     text = shipped_catalogues()["evolut_pro"].read_text()
     line = next(line for line in text.splitlines() if line.startswith(f"{key} = ")) \
         if key != "overlap" else 'overlap = "larger"'
