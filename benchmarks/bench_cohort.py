@@ -26,7 +26,9 @@ import time
 import numba
 import numpy as np
 
-from popsim.virtual_cohort.members import CohortRequest, build_members, run_chunk
+from popsim.virtual_cohort.batches import run_chunk
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.starts import build_members
 
 
 def kernel_seconds(request, members, threads: int) -> tuple[float, dict]:
@@ -41,7 +43,9 @@ PAIR_HALF = r"""
 import pathlib, sys, time
 import numba
 numba.set_num_threads(1)
-from popsim.virtual_cohort.members import CohortRequest, build_members, run_chunk
+from popsim.virtual_cohort.batches import run_chunk
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.starts import build_members
 n, half, barrier = int(sys.argv[1]), int(sys.argv[2]), pathlib.Path(sys.argv[3])
 request = CohortRequest(n=n, grade="severe", valve="M3", seed=0)
 members = build_members(request)

@@ -33,11 +33,11 @@ CPU_THREADS = 2  # the issue's baseline: two CPU cores
 def run_cohort(n: int, device: str, out: Path) -> float:
     """Seconds to run the severe M3 cohort of n members on device to ``out`` (end to end:
     sampling, starts, members, Parquet)."""
-    from popsim.api import RunRequest
+    from popsim.api.schedule import CohortRun
     from popsim.virtual_cohort.run import run_to_parquet
 
-    request = RunRequest(dict(n=n, grade=REQUEST["grade"]), valve=REQUEST["valve"],
-                         seed=REQUEST["seed"], device=device).cohort_request()
+    request = CohortRun(n=n, grade=REQUEST["grade"], valve=REQUEST["valve"],
+                        seed=REQUEST["seed"], device=device).request()
     began = time.perf_counter()
     run_to_parquet(request, out)
     return time.perf_counter() - began

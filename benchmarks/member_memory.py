@@ -1,5 +1,5 @@
 """Memory a cohort's members hold while it runs: peak resident memory of sampling and starting
-N members per grade, per member. Sets popsim.virtual_cohort.members.MEMBER_BYTES.
+N members per grade, per member. Sets popsim.virtual_cohort.request.MEMBER_BYTES.
 
     python benchmarks/member_memory.py [N] [--grade all] [--start paper]
 
@@ -11,7 +11,8 @@ vary, the largest temporary per member.
 import argparse
 import resource
 
-from popsim.virtual_cohort.members import MEMBER_BYTES, CohortRequest, build_members
+from popsim.virtual_cohort.request import MEMBER_BYTES, CohortRequest
+from popsim.virtual_cohort.starts import build_members
 
 
 def peak_bytes() -> int:

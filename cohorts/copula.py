@@ -42,9 +42,15 @@ def per_member(pair: tuple[float, float], male: np.ndarray) -> np.ndarray:
 
 def log_scale(mean, sd):
     """(mu, sigma) of log X for a lognormal X of this mean and SD (the definition's
-    parametrisation of a lognormal: the value's own mean and SD)."""
+    parametrisation of a lognormal: the value's own mean and SD); value_moments inverts it."""
     sigma = np.sqrt(np.log1p((np.asarray(sd) / np.asarray(mean)) ** 2))
     return np.log(mean) - 0.5 * sigma ** 2, sigma
+
+
+def value_moments(mu: float, sigma: float) -> tuple[float, float]:
+    """(mean, SD) of a lognormal X whose log X is N(mu, sigma): what log_scale inverts."""
+    mean = math.exp(mu + 0.5 * sigma ** 2)
+    return mean, mean * math.sqrt(math.expm1(sigma ** 2))
 
 
 def _standardised_bounds(dist, male: np.ndarray):

@@ -29,3 +29,17 @@ def check_grade(grade: str) -> list[str]:
 def band_midpoint(grade: str) -> float | None:
     band = GRADES[grade]
     return None if band is None else 0.5 * (band[0] + band[1])
+
+
+def grade_of_area(area):
+    """The grade band each opening area [cm2] falls in (numpy array of names): at or above
+    every band "none" (no stenosis), below every band the narrowest band's grade."""
+    import numpy as np
+    area = np.asarray(area, dtype=float)
+    names = np.full(area.shape, "none", dtype=object)
+    bands = {name: band for name, band in GRADES.items() if band}
+    for name, band in bands.items():
+        names[(area >= band[0]) & (area < band[1])] = name
+    narrowest = min(bands, key=lambda name: bands[name][0])
+    names[area < bands[narrowest][0]] = narrowest
+    return names.astype(str)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from popsim.cohorts.copula import cholesky_factor, copula_uniforms, per_member, truncated_quantile
+from popsim.cohorts.copula import (
+    cholesky_factor, copula_uniforms, log_scale, per_member, truncated_quantile,
+)
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution
 from popsim.model.body import complete_body
 from popsim.errors import InputError
@@ -30,8 +32,7 @@ def _draw_truncated(dist: ParameterDistribution, male: np.ndarray,
     mean = per_member(dist.mean, male)
     sd = per_member(dist.sd, male)
     if dist.distribution == "lognormal":
-        sigma = np.sqrt(np.log1p((sd / mean) ** 2))
-        mu = np.log(mean) - 0.5 * sigma**2
+        mu, sigma = log_scale(mean, sd)
 
         def draw(index):
             return np.exp(rng.normal(mu[index], sigma[index]))

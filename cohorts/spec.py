@@ -19,7 +19,7 @@ from popsim.cohorts.copula import (
 from popsim.cohorts.sexes import SEXES, by_sex
 from popsim.cohorts.timing import EJECTION_SHARE, SHARE_NAME, ActivationTiming, parse_timing
 from popsim.model.body import BODY_BUILD, BODY_SIZE
-from popsim.errors import InputError
+from popsim.errors import InputError, MissingInput
 from popsim.model.cases import OPENING_PARAMETERS
 from popsim.model.parameters import PARAMETERS
 
@@ -93,6 +93,22 @@ def _parameter(name: str, entry: dict, section: str = "parameters",
                table: dict = PARAMETERS) -> ParameterDistribution:
     """One [section.NAME] table: how NAME, a row of ``table``, is drawn."""
     where = f"{section}.{name}"
+    kind, relative_to = _entry_kind(name, entry, where, section, table)
+    low = by_sex(entry.get("low", -math.inf), f"{where}.low")
+    high = by_sex(entry.get("high", math.inf), f"{where}.high")
+    mean, sd = _moments(kind, entry, where, low, high)
+    for i, sex in enumerate(SEXES):
+        if low[i] > high[i]:
+            raise InputError(f"{where}.low", f"at most high ({high[i]:g}) for {sex}", low[i])
+        if kind != "uniform" and not (low[i] <= mean[i] <= high[i]):
+            raise InputError(f"{where}.mean", f"inside [low, high] for {sex}", mean[i])
+    _check_support(name, kind, relative_to, where, table, low, high, mean, sd)
+    return ParameterDistribution(name, kind, mean, sd, low, high, relative_to,
+                                 str(entry.get("source", "")), section)
+
+
+def _entry_kind(name: str, entry, where: str, section: str, table: dict):
+    """An entry's distribution and relative_to, its name and keys checked."""
     if name not in table:
         allowed = ("a parameter of popsim.model.parameters.PARAMETER_TABLE" if table is PARAMETERS
                    else "one of " + ", ".join(table))
@@ -109,46 +125,48 @@ def _parameter(name: str, entry: dict, section: str = "parameters",
     relative_to = entry.get("relative_to")
     if relative_to is not None and (not isinstance(relative_to, str) or relative_to not in table):
         raise InputError(f"{where}.relative_to", f"a name of [{section}]", relative_to)
-    low = by_sex(entry.get("low", -math.inf), f"{where}.low")
-    high = by_sex(entry.get("high", math.inf), f"{where}.high")
-    mean = sd = (math.nan, math.nan)
+    return kind, relative_to
+
+
+def _moments(kind: str, entry: dict, where: str, low, high):
+    """(mean, sd) by sex: NaN for a uniform distribution (whose low and high are finite), else
+    finite, sd > 0, and a lognormal's mean > 0."""
     if kind == "uniform":
         if not all(map(math.isfinite, low + high)):
             raise InputError(f"{where}.low", "finite low and high for a uniform distribution")
-    else:
-        mean = by_sex(entry.get("mean"), f"{where}.mean")
-        sd = by_sex(entry.get("sd"), f"{where}.sd")
-        if not all(map(math.isfinite, mean)):
-            raise InputError(f"{where}.mean", "a finite number", entry.get("mean"))
-        if not all(0 < s < math.inf for s in sd):
-            raise InputError(f"{where}.sd", "a finite number > 0", entry.get("sd"))
-        if kind == "lognormal" and not all(m > 0 for m in mean):
-            raise InputError(f"{where}.mean", "a number > 0 for a lognormal", entry.get("mean"))
-    for i, sex in enumerate(SEXES):
-        if low[i] > high[i]:
-            raise InputError(f"{where}.low", f"at most high ({high[i]:g}) for {sex}", low[i])
-        if kind != "uniform" and not (low[i] <= mean[i] <= high[i]):
-            raise InputError(f"{where}.mean", f"inside [low, high] for {sex}", mean[i])
-    # the support of the draws: [low, high], or 8 sd around the mean where unbounded
+        return (math.nan, math.nan), (math.nan, math.nan)
+    mean = by_sex(entry.get("mean"), f"{where}.mean")
+    sd = by_sex(entry.get("sd"), f"{where}.sd")
+    if not all(map(math.isfinite, mean)):
+        raise InputError(f"{where}.mean", "a finite number", entry.get("mean"))
+    if not all(0 < s < math.inf for s in sd):
+        raise InputError(f"{where}.sd", "a finite number > 0", entry.get("sd"))
+    if kind == "lognormal" and not all(m > 0 for m in mean):
+        raise InputError(f"{where}.mean", "a number > 0 for a lognormal", entry.get("mean"))
+    return mean, sd
+
+
+def _check_support(name, kind, relative_to, where, table, low, high, mean, sd) -> None:
+    """The support of the draws ([low, high], or 8 sd around the mean where unbounded) inside
+    the parameter's allowed range; a ratio's support positive."""
     support_low = min(low[i] if math.isfinite(low[i]) else
                       (0.0 if kind == "lognormal" else mean[i] - 8 * sd[i]) for i in range(2))
     support_high = max(high[i] if math.isfinite(high[i]) else mean[i] + 8 * sd[i]
                        for i in range(2))
-    if relative_to is None:
-        param = table[name]
-        for value, end in ((support_low, "low"), (support_high, "high")):
-            if value == 0.0 and kind == "lognormal":
-                continue
-            try:
-                param.check(value)
-            except InputError:
-                raise InputError(f"{where}.{end}", f"inside the allowed range of {name}, "
-                                 f"{param.range_text}", value) from None
-    elif not (support_low > 0 or kind == "lognormal"):
-        raise InputError(f"{where}.low", "a ratio > 0 (relative_to needs a positive factor)",
-                         support_low)
-    return ParameterDistribution(name, kind, mean, sd, low, high, relative_to,
-                                 str(entry.get("source", "")), section)
+    if relative_to is not None:
+        if not (support_low > 0 or kind == "lognormal"):
+            raise InputError(f"{where}.low", "a ratio > 0 (relative_to needs a positive "
+                             "factor)", support_low)
+        return
+    param = table[name]
+    for value, end in ((support_low, "low"), (support_high, "high")):
+        if value == 0.0 and kind == "lognormal":
+            continue
+        try:
+            param.check(value)
+        except InputError:
+            raise InputError(f"{where}.{end}", f"inside the allowed range of {name}, "
+                             f"{param.range_text}", value) from None
 
 
 def parse_spec(text: str, origin: str = "definition") -> CohortSpec:
@@ -209,39 +227,7 @@ def _correlations(entries, drawn: tuple[ParameterDistribution, ...]) -> tuple[Co
     by_name = {d.name: d for d in drawn}
     out: list[Correlation] = []
     for i, entry in enumerate(entries):
-        where = f"correlations[{i}]"
-        if not isinstance(entry, dict):
-            raise InputError(where, "a table with between, r and source", entry)
-        for key in entry:
-            if key not in ("between", "r", "source"):
-                raise InputError(f"{where}.{key}", "one of between, r, source", key)
-        between = entry.get("between")
-        if not (isinstance(between, list) and len(between) == 2
-                and all(isinstance(b, str) for b in between) and between[0] != between[1]):
-            raise InputError(f"{where}.between", "two different names", between)
-        for name in between:
-            dist = by_name.get(name)
-            if dist is None:
-                raise InputError(f"{where}.between", "names drawn by this definition "
-                                 "([parameters.NAME], [body.NAME] or a drawn "
-                                 "[timing.ejection_share])", name)
-            if dist.relative_to is not None:
-                raise InputError(f"{where}.between", f"quantities drawn in their own units "
-                                 f"({name} is a ratio to {dist.relative_to}: correlate "
-                                 f"{dist.relative_to} instead)", name)
-            if is_degenerate(dist):
-                raise InputError(f"{where}.between", f"quantities that vary ({name} is fixed: "
-                                 "its low and high are equal)", name)
-        pair = tuple(between)
-        if any(set(c.between) == set(pair) for c in out):
-            raise InputError(f"{where}.between", "a pair not given before", between)
-        r = entry.get("r")
-        if isinstance(r, bool) or not isinstance(r, (int, float)) or not -1.0 < r < 1.0:
-            raise InputError(f"{where}.r", "a number in (-1, 1)", r)
-        source = entry.get("source", "")
-        if not isinstance(source, str):
-            raise InputError(f"{where}.source", "a text", source)
-        out.append(Correlation(pair, float(r), source))
+        out.append(_correlation(f"correlations[{i}]", entry, by_name, out))
     if out:
         names = tuple(d.name for d in drawn if any(d.name in c.between for c in out))
         matrix = correlation_matrix(names, ((*c.between, c.r) for c in out))
@@ -252,6 +238,47 @@ def _correlations(entries, drawn: tuple[ParameterDistribution, ...]) -> tuple[Co
                              f"{smallest:.3g}: one parameter is, or nearly is, a linear "
                              "function of others)")
     return tuple(out)
+
+
+def _correlation(where: str, entry, by_name: dict, before: list[Correlation]) -> Correlation:
+    """One [[correlations]] entry, checked against the drawn quantities and the pairs
+    ``before`` it."""
+    if not isinstance(entry, dict):
+        raise InputError(where, "a table with between, r and source", entry)
+    for key in entry:
+        if key not in ("between", "r", "source"):
+            raise InputError(f"{where}.{key}", "one of between, r, source", key)
+    between = entry.get("between")
+    if not (isinstance(between, list) and len(between) == 2
+            and all(isinstance(b, str) for b in between) and between[0] != between[1]):
+        raise InputError(f"{where}.between", "two different names", between)
+    for name in between:
+        _check_correlated(where, name, by_name.get(name))
+    pair = tuple(between)
+    if any(set(c.between) == set(pair) for c in before):
+        raise InputError(f"{where}.between", "a pair not given before", between)
+    r = entry.get("r")
+    if isinstance(r, bool) or not isinstance(r, (int, float)) or not -1.0 < r < 1.0:
+        raise InputError(f"{where}.r", "a number in (-1, 1)", r)
+    source = entry.get("source", "")
+    if not isinstance(source, str):
+        raise InputError(f"{where}.source", "a text", source)
+    return Correlation(pair, float(r), source)
+
+
+def _check_correlated(where: str, name: str, dist: ParameterDistribution | None) -> None:
+    """A correlated quantity: drawn by the definition, in its own units, with a spread."""
+    if dist is None:
+        raise InputError(f"{where}.between", "names drawn by this definition "
+                         "([parameters.NAME], [body.NAME] or a drawn "
+                         "[timing.ejection_share])", name)
+    if dist.relative_to is not None:
+        raise InputError(f"{where}.between", f"quantities drawn in their own units "
+                         f"({name} is a ratio to {dist.relative_to}: correlate "
+                         f"{dist.relative_to} instead)", name)
+    if is_degenerate(dist):
+        raise InputError(f"{where}.between", f"quantities that vary ({name} is fixed: "
+                         "its low and high are equal)", name)
 
 
 def _section(data: dict, section: str, table: dict) -> tuple[ParameterDistribution, ...]:
@@ -289,6 +316,8 @@ def read_text_file(path: Path, field: str, allowed: str) -> str:
             raise InputError(field, f"{allowed} of at most {TEXT_FILE_LIMIT // 2 ** 20} MiB "
                              f"(it has {size:,} bytes)", str(path))
         return path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise MissingInput(field, f"{allowed} ({err.strerror})", str(path)) from None
     except (OSError, UnicodeDecodeError) as err:
         reason = err.strerror if isinstance(err, OSError) and err.strerror else \
             "not UTF-8 text" if isinstance(err, UnicodeDecodeError) else type(err).__name__

@@ -106,6 +106,15 @@ def parse_timing(data: dict | None, share_distribution=None) -> ActivationTiming
         if not isinstance(table, dict):
             raise InputError(f"timing.{name}", "a table", table)
     ejection, share, relax = (data[name] for name in SECTIONS)
+    intercept, slope, sd = _ejection_time_law(ejection)
+    at_60, drawn = _share_at_60_bpm(share, share_distribution)
+    share_slope = _number(share, "slope_per_bpm", "timing.ejection_share", -0.01, 0.01)
+    relaxation = _number(relax, "value", "timing.relaxation_fraction", 0.01, 0.5)
+    return ActivationTiming(intercept, slope, sd, at_60, share_slope, relaxation, drawn)
+
+
+def _ejection_time_law(ejection: dict):
+    """[timing.ejection_time_ms]: intercept, slope and sd by sex, in their ranges."""
     where = "timing.ejection_time_ms"
     known = {"intercept", "slope", "sd", "source"}
     for key in ejection:
@@ -120,32 +129,32 @@ def parse_timing(data: dict | None, share_distribution=None) -> ActivationTiming
         raise InputError(f"{where}.slope", "in [0, 5] ms per beat/min", ejection.get("slope"))
     if not all(0.0 <= x <= 100.0 for x in sd):
         raise InputError(f"{where}.sd", "in [0, 100] ms", ejection.get("sd"))
-    drawn = None
-    if "distribution" in share and share_distribution is not None:
-        drawn = share_distribution({k: v for k, v in share.items() if k != "slope_per_bpm"})
-        if drawn.relative_to is not None:
-            raise InputError("timing.ejection_share.relative_to", "left out (the share is "
-                             "drawn in its own units)", drawn.relative_to)
-        for key in ("mean", "sd", "low", "high"):
-            pair = getattr(drawn, key)
-            if pair[0] != pair[1] and not all(map(math.isnan, pair)):
-                raise InputError(f"timing.ejection_share.{key}", "one value for both sexes "
-                                 "(the law's share is the same for women and men)",
-                                 share.get(key))
-        at_60 = drawn.mean[0] if drawn.distribution != "uniform" else 0.5 * (
-            drawn.low[0] + drawn.high[0])
-    else:
-        known_keys = SHARE_KEYS
+    return intercept, slope, sd
+
+
+def _share_at_60_bpm(share: dict, share_distribution):
+    """[timing.ejection_share]: the share at 60 beats/min, and its distribution where the
+    table draws it (one value for both sexes), else None."""
+    if "distribution" not in share or share_distribution is None:
         for key in share:
-            if key not in known_keys:
+            if key not in SHARE_KEYS:
                 raise InputError(f"timing.ejection_share.{key}", "one of " + ", ".join(
-                    known_keys) + " (or a distribution of at_60_bpm: distribution, mean, sd, "
+                    SHARE_KEYS) + " (or a distribution of at_60_bpm: distribution, mean, sd, "
                     "low, high)", key)
-        at_60 = _number(share, "at_60_bpm", "timing.ejection_share", EJECTION_SHARE.low,
-                        EJECTION_SHARE.high)
-    share_slope = _number(share, "slope_per_bpm", "timing.ejection_share", -0.01, 0.01)
-    relaxation = _number(relax, "value", "timing.relaxation_fraction", 0.01, 0.5)
-    return ActivationTiming(intercept, slope, sd, at_60, share_slope, relaxation, drawn)
+        return _number(share, "at_60_bpm", "timing.ejection_share", EJECTION_SHARE.low,
+                       EJECTION_SHARE.high), None
+    drawn = share_distribution({k: v for k, v in share.items() if k != "slope_per_bpm"})
+    if drawn.relative_to is not None:
+        raise InputError("timing.ejection_share.relative_to", "left out (the share is "
+                         "drawn in its own units)", drawn.relative_to)
+    for key in ("mean", "sd", "low", "high"):
+        pair = getattr(drawn, key)
+        if pair[0] != pair[1] and not all(map(math.isnan, pair)):
+            raise InputError(f"timing.ejection_share.{key}", "one value for both sexes "
+                             "(the law's share is the same for women and men)", share.get(key))
+    at_60 = drawn.mean[0] if drawn.distribution != "uniform" else 0.5 * (
+        drawn.low[0] + drawn.high[0])
+    return at_60, drawn
 
 
 def draw_spread(n: int, rng: np.random.Generator) -> np.ndarray:

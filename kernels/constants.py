@@ -35,46 +35,46 @@ def geometric_leaflet_gain(area_base, cusp_height, inertia):
 
 
 @hot_kernel
-def member_constants(p, valve_model, c):
-    """Fill c (length N_CONSTANTS) from the parameter vector p of one member."""
+def member_constants(p, valve_model, const):
+    """Fill const (length N_CONSTANTS) from the parameter vector p of one member."""
     mm = 1e-3
     for v in range(L.N_VALVES):
         d_base = p[L.D_BASE_AO + v] * mm
         height = p[L.H_CUSP_AO + v] * mm
         thickness = p[L.T_CUSP_AO + v] * mm
         area = 0.25 * math.pi * d_base * d_base
-        c[L.AREA_BASE_AO + v] = area
-        c[L.DIAM_BASE_AO + v] = d_base
-        c[L.CUSP_HEIGHT_AO + v] = height
-        c[L.STOP_OPEN_AO + v] = math.radians(p[L.THETA_MAX_AO + v])
-        c[L.STOP_CLOSED_AO + v] = math.radians(p[L.THETA_MIN_AO + v])
+        const[L.AREA_BASE_AO + v] = area
+        const[L.DIAM_BASE_AO + v] = d_base
+        const[L.CUSP_HEIGHT_AO + v] = height
+        const[L.STOP_OPEN_AO + v] = math.radians(p[L.THETA_MAX_AO + v])
+        const[L.STOP_CLOSED_AO + v] = math.radians(p[L.THETA_MIN_AO + v])
         if not L.HAS_LEAFLETS[valve_model]:
-            c[L.LEAFLET_GAIN_AO + v] = 0.0
+            const[L.LEAFLET_GAIN_AO + v] = 0.0
         elif L.GEOMETRIC_LEAFLET_GAIN[valve_model]:
             mass = cusp_mass(d_base, height, thickness, p[L.CUSP_DENSITY])
             inertia = cusp_moment_of_inertia(mass, height, thickness)
-            c[L.LEAFLET_GAIN_AO + v] = geometric_leaflet_gain(area, height, inertia)
+            const[L.LEAFLET_GAIN_AO + v] = geometric_leaflet_gain(area, height, inertia)
         else:
-            c[L.LEAFLET_GAIN_AO + v] = p[L.KP_AO + v]
-    c[L.SINUS_DIAM_AO] = p[L.D_SINUS_AO] * mm
-    c[L.SINUS_DIAM_PO] = p[L.D_SINUS_PO] * mm
-    c[L.SINUS_DIAM_MI] = 0.0
-    c[L.SINUS_DIAM_TI] = 0.0
+            const[L.LEAFLET_GAIN_AO + v] = p[L.KP_AO + v]
+    const[L.SINUS_DIAM_AO] = p[L.D_SINUS_AO] * mm
+    const[L.SINUS_DIAM_PO] = p[L.D_SINUS_PO] * mm
+    const[L.SINUS_DIAM_MI] = 0.0
+    const[L.SINUS_DIAM_TI] = 0.0
     one_minus_cos = 1.0 - math.cos(math.radians(p[L.THETA_REFERENCE]))
-    c[L.AREA_RATIO_NORM] = 1.0 / (one_minus_cos * one_minus_cos)
+    const[L.AREA_RATIO_NORM] = 1.0 / (one_minus_cos * one_minus_cos)
     mu = p[L.BLOOD_VISCOSITY]
     rho = p[L.BLOOD_DENSITY]
-    c[L.REYNOLDS_TARGET_COEFF] = 2.0 * rho * PASCAL_PER_MMHG / (mu * mu)
-    c[L.FLOW_PER_REYNOLDS] = mu * math.pi / (4.0 * rho) * 1e6
-    c[L.REYNOLDS_PER_VELOCITY] = rho / mu
+    const[L.REYNOLDS_TARGET_COEFF] = 2.0 * rho * PASCAL_PER_MMHG / (mu * mu)
+    const[L.FLOW_PER_REYNOLDS] = mu * math.pi / (4.0 * rho) * 1e6
+    const[L.REYNOLDS_PER_VELOCITY] = rho / mu
     period = p[L.HEART_PERIOD]
-    c[L.T1] = p[L.T1_FRACTION] * period
-    c[L.T2] = p[L.T2_FRACTION] * period
-    c[L.TA] = p[L.TA_FRACTION] * period
+    const[L.T1] = p[L.T1_FRACTION] * period
+    const[L.T2] = p[L.T2_FRACTION] * period
+    const[L.TA] = p[L.TA_FRACTION] * period
 
 
 def member_constants_py(p, valve_model):
     """Python-side convenience: the constants vector of one member."""
-    c = np.zeros(L.N_CONSTANTS)
-    member_constants(np.ascontiguousarray(p, dtype=np.float64), valve_model, c)
-    return c
+    const = np.zeros(L.N_CONSTANTS)
+    member_constants(np.ascontiguousarray(p, dtype=np.float64), valve_model, const)
+    return const

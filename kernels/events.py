@@ -29,13 +29,13 @@ MAX_LOCATION_ITERATIONS = 60
 
 
 @hot_kernel
-def pending_event(valve, y_end, dp_end, c, held):
+def pending_event(valve, y_end, dp_end, const, held):
     """Which event (if any) valve ``valve`` has undergone by the end of an accepted step."""
     i = L.THETA_AO + 2 * valve
     if held[valve] == L.FREE:
-        if y_end[i] > c[L.STOP_OPEN_AO + valve]:
+        if y_end[i] > const[L.STOP_OPEN_AO + valve]:
             return IMPACT_OPEN
-        if y_end[i] < c[L.STOP_CLOSED_AO + valve]:
+        if y_end[i] < const[L.STOP_CLOSED_AO + valve]:
             return IMPACT_CLOSED
         return NO_EVENT
     if held[valve] == L.HELD_OPEN and dp_end < -RELEASE_HYSTERESIS:
@@ -46,27 +46,27 @@ def pending_event(valve, y_end, dp_end, c, held):
 
 
 @hot_kernel
-def impact_within_tolerance(valve, kind, y_end, c, rtol, atol):
+def impact_within_tolerance(valve, kind, y_end, const, rtol, atol):
     """True when a leaflet's overshoot past its stop is no larger than the step's tolerance."""
     theta = y_end[L.THETA_AO + 2 * valve]
     if kind == IMPACT_OPEN:
-        stop = c[L.STOP_OPEN_AO + valve]
+        stop = const[L.STOP_OPEN_AO + valve]
     else:
-        stop = c[L.STOP_CLOSED_AO + valve]
+        stop = const[L.STOP_CLOSED_AO + valve]
     return abs(theta - stop) <= atol + rtol * abs(stop)
 
 
 @hot_kernel
-def event_function(valve, kind, tau, t, y, k, h, tab_dense, p, c, scratch_state, scratch_aux):
+def event_function(valve, kind, tau, t, y, k, h, tab_dense, p, const, scratch_state, scratch_aux):
     """g(tau) along the step, negative before the event and positive after it."""
     if kind == IMPACT_OPEN:
         theta = interpolate_component(tab_dense, y, k, h, tau, L.THETA_AO + 2 * valve)
-        return theta - c[L.STOP_OPEN_AO + valve]
+        return theta - const[L.STOP_OPEN_AO + valve]
     if kind == IMPACT_CLOSED:
         theta = interpolate_component(tab_dense, y, k, h, tau, L.THETA_AO + 2 * valve)
-        return c[L.STOP_CLOSED_AO + valve] - theta
+        return const[L.STOP_CLOSED_AO + valve] - theta
     interpolate_state(tab_dense, y, k, h, tau, scratch_state)
-    valve_pressure_differences(t + tau * h, scratch_state, p, c, scratch_aux, 0)
+    valve_pressure_differences(t + tau * h, scratch_state, p, const, scratch_aux, 0)
     dp = scratch_aux[0, L.AUX_DP + valve]
     if kind == RELEASE_OPEN:
         return -dp - RELEASE_HYSTERESIS
@@ -74,13 +74,13 @@ def event_function(valve, kind, tau, t, y, k, h, tab_dense, p, c, scratch_state,
 
 
 @hot_kernel
-def locate_event(valve, kind, t, y, k, h, tab_dense, p, c, scratch_state, scratch_aux):
+def locate_event(valve, kind, t, y, k, h, tab_dense, p, const, scratch_state, scratch_aux):
     """Fraction tau in (0, 1] of the step at which g crosses zero (Illinois method); returns the
     end of the final bracket on the after-event side."""
     lo, hi = 0.0, 1.0
-    g_lo = event_function(valve, kind, lo, t, y, k, h, tab_dense, p, c, scratch_state,
+    g_lo = event_function(valve, kind, lo, t, y, k, h, tab_dense, p, const, scratch_state,
                           scratch_aux)
-    g_hi = event_function(valve, kind, hi, t, y, k, h, tab_dense, p, c, scratch_state,
+    g_hi = event_function(valve, kind, hi, t, y, k, h, tab_dense, p, const, scratch_state,
                           scratch_aux)
     if g_lo > 0.0:  # already past at the start (can only be round-off): the event is now
         return 0.0
@@ -93,7 +93,7 @@ def locate_event(valve, kind, t, y, k, h, tab_dense, p, c, scratch_state, scratc
         tau = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not (lo < tau < hi):
             tau = 0.5 * (lo + hi)
-        g = event_function(valve, kind, tau, t, y, k, h, tab_dense, p, c, scratch_state,
+        g = event_function(valve, kind, tau, t, y, k, h, tab_dense, p, const, scratch_state,
                            scratch_aux)
         if g > 0.0:
             hi, g_hi = tau, g
@@ -109,7 +109,7 @@ def locate_event(valve, kind, t, y, k, h, tab_dense, p, c, scratch_state, scratc
 
 
 @hot_kernel
-def confirm_events(kinds, taus, tau_first, y_end, aux, row, c, held):
+def confirm_events(kinds, taus, tau_first, y_end, aux, row, const, held):
     """After a step was redone to end at the first located event: that event (or those located
     at the same time) is applied there; every later one is re-checked at the new end. The redone
     step and the continuous extension that located the event differ by their errors, so at the
@@ -118,11 +118,11 @@ def confirm_events(kinds, taus, tau_first, y_end, aux, row, c, held):
     freed a hair early is pushed straight back and lands again at no cost."""
     for v in range(L.N_VALVES):
         if kinds[v] != NO_EVENT and taus[v] > tau_first:
-            kinds[v] = pending_event(v, y_end, aux[row, L.AUX_DP + v], c, held)
+            kinds[v] = pending_event(v, y_end, aux[row, L.AUX_DP + v], const, held)
 
 
 @hot_kernel
-def apply_event(valve, kind, y, dp, c, held):
+def apply_event(valve, kind, y, dp, const, held):
     """Free a leaflet from its stop, or land it: theta projected onto the stop hit, omega = 0,
     held while dP pushes it into the stop."""
     if kind == RELEASE_OPEN or kind == RELEASE_CLOSED:
@@ -130,9 +130,9 @@ def apply_event(valve, kind, y, dp, c, held):
         return
     i = L.THETA_AO + 2 * valve
     if kind == IMPACT_OPEN:
-        y[i] = c[L.STOP_OPEN_AO + valve]
+        y[i] = const[L.STOP_OPEN_AO + valve]
     else:
-        y[i] = c[L.STOP_CLOSED_AO + valve]
+        y[i] = const[L.STOP_CLOSED_AO + valve]
     y[i + 1] = 0.0
     held[valve] = L.FREE
     if kind == IMPACT_OPEN and dp >= -RELEASE_HYSTERESIS:
@@ -142,25 +142,25 @@ def apply_event(valve, kind, y, dp, c, held):
 
 
 @hot_kernel
-def initial_holds(y, aux, c, held):
+def initial_holds(y, aux, const, held):
     """Hold the leaflets that start on a stop with dP pushing them into it."""
     for v in range(L.N_VALVES):
         i = L.THETA_AO + 2 * v
         held[v] = L.FREE
         dp = aux[0, L.AUX_DP + v]
-        if y[i] >= c[L.STOP_OPEN_AO + v] and dp >= -RELEASE_HYSTERESIS:
-            y[i] = c[L.STOP_OPEN_AO + v]
+        if y[i] >= const[L.STOP_OPEN_AO + v] and dp >= -RELEASE_HYSTERESIS:
+            y[i] = const[L.STOP_OPEN_AO + v]
             y[i + 1] = 0.0
             held[v] = L.HELD_OPEN
-        elif y[i] <= c[L.STOP_CLOSED_AO + v] and dp <= RELEASE_HYSTERESIS:
-            y[i] = c[L.STOP_CLOSED_AO + v]
+        elif y[i] <= const[L.STOP_CLOSED_AO + v] and dp <= RELEASE_HYSTERESIS:
+            y[i] = const[L.STOP_CLOSED_AO + v]
             y[i + 1] = 0.0
             held[v] = L.HELD_CLOSED
 
 
 @hot_part
 def handle_stops(tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_try, h_used,
-                 t_new, lands, p, c, held, valve_model, cache, n_active, kinds, taus, quad,
+                 t_new, lands, p, const, held, valve_model, cache, n_active, kinds, taus, quad,
                  rtol, atol, min_step, scratch_state, scratch_aux, tally):
     """After an accepted step of size h_try from (t, y) to y_new: locate the stop impacts and
     releases it crossed, redo the step to end at the first of them, project and hold (or free)
@@ -169,14 +169,14 @@ def handle_stops(tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_t
     end = tab_c.shape[0] - 1
     tau_first = 2.0
     for v in range(L.N_VALVES):
-        kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], c, held)
+        kinds[v] = pending_event(v, y_new, aux_stages[end, L.AUX_DP + v], const, held)
         if kinds[v] == NO_EVENT:
             continue
         if (kinds[v] == IMPACT_OPEN or kinds[v] == IMPACT_CLOSED) and \
-                impact_within_tolerance(v, kinds[v], y_new, c, rtol, atol):
+                impact_within_tolerance(v, kinds[v], y_new, const, rtol, atol):
             taus[v] = 1.0
         else:
-            taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, c,
+            taus[v] = locate_event(v, kinds[v], t, y, k, h_try, tab_dense, p, const,
                                    scratch_state, scratch_aux)
         tau_first = min(tau_first, taus[v])
     if tau_first < 1.0 - 1e-9:
@@ -194,20 +194,20 @@ def handle_stops(tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_t
             for i in range(L.N_QUADRATURES):
                 quad[i] = 0.0
         else:
-            rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, c, held,
+            rk_step(tab_c, tab_a, t, y, h_used, k, aux_stages, y_new, p, const, held,
                     valve_model, cache, n_active)
             tally[L.C_RHS_EVALUATIONS] += end
             step_quadratures(tab_b, aux_stages, h_used, quad)
-        confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, c, held)
+        confirm_events(kinds, taus, tau_first, y_new, aux_stages, end, const, held)
     else:
         step_quadratures(tab_b, aux_stages, h_used, quad)
     if tau_first <= 1.0:
         for v in range(L.N_VALVES):
             if kinds[v] != NO_EVENT:
-                apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], c,
+                apply_event(v, kinds[v], y_new, aux_stages[end, L.AUX_DP + v], const,
                             held)
                 tally[L.C_EVENTS] += 1
-        evaluate_rhs(t_new, y_new, k, aux_stages, end, p, c, held,
+        evaluate_rhs(t_new, y_new, k, aux_stages, end, p, const, held,
                      valve_model, cache)
         tally[L.C_RHS_EVALUATIONS] += 1
     return h_used, t_new, lands

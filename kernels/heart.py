@@ -53,14 +53,14 @@ def chamber_pressure(p0, elastance, volume, v0):
 
 
 @njit(error_model=ERROR_MODEL, cache=True, inline="always")
-def elastances(t, p, c):
+def elastances(t, p, const):
     """(e_LA, e_LV, e_RA, e_RV) at beat-local time t [mmHg/mL]."""
     period = p[HEART_PERIOD]
-    fv = ventricular_activation(t, c[T1], c[T2])
+    fv = ventricular_activation(t, const[T1], const[T2])
     ta_local = t - p[ATRIAL_DELAY]
     if ta_local < 0.0:
         ta_local += period
-    fa = atrial_activation(ta_local, c[TA], period)
+    fa = atrial_activation(ta_local, const[TA], period)
     return (
         atrial_elastance(p[LA_EMAX], p[LA_EMIN], fa),
         ventricular_elastance(p[LV_ES], p[LV_ED], fv),

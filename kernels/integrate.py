@@ -2,7 +2,7 @@
 
 A step is attempted (kernels/stepper.py: rk_step over the method's tableau, error_norm and the
 controller), accepted or rejected; an accepted step's stops are handled (kernels/events.py:
-handle_stops), then it is observed (kernels/observers.py: the summary's integrals and extrema,
+handle_stops), then it is observed (kernels/step_observers.py: the summary's integrals and extrema,
 the waveform). At each beat's end the summary's change decides steady state, and the jump to
 the cycle (kernels/cycle.py) may move the start. The clock restarts at every beat (t in
 [0, T]); steps land exactly on the beat end and on the kinks of the activation functions (T1,
@@ -22,7 +22,7 @@ from popsim.kernels.cycle import (
 )
 from popsim.kernels.events import handle_stops, initial_holds
 from popsim.kernels.jit import ERROR_MODEL, hot_kernel
-from popsim.kernels.observers import observe_point, observe_step
+from popsim.kernels.step_observers import observe_point, observe_step
 from popsim.kernels.rhs import volumes_nonnegative
 from popsim.kernels.stepper import (
     MAX_SHRINK, all_finite, controller_factor, error_norm, evaluate_rhs, rk_step, step_factor,
@@ -39,7 +39,7 @@ MIN_STEP_FRACTION = 1e-14  # of the period: below this a step has underflowed
 
 
 @hot_kernel
-def initial_state(p, c, y):
+def initial_state(p, const, y):
     """The paper's start (MODEL.md, Numerics and start): semilunar valves open, AV valves
     closed, ventricles at 800 / 500 mL, atria at 2.5 mL, pressures 1 mmHg, flows and omega 0."""
     for j in range(L.N_STATES):
@@ -50,32 +50,32 @@ def initial_state(p, c, y):
     y[L.V_RV] = p[L.V_RV_START]
     for j in (L.P_AS, L.P_SAT, L.P_SVN, L.P_PS, L.P_PAT, L.P_PVN):
         y[j] = p[L.P_START]
-    y[L.THETA_AO] = c[L.STOP_OPEN_AO]
-    y[L.THETA_PO] = c[L.STOP_OPEN_PO]
-    y[L.THETA_MI] = c[L.STOP_CLOSED_MI]
-    y[L.THETA_TI] = c[L.STOP_CLOSED_TI]
+    y[L.THETA_AO] = const[L.STOP_OPEN_AO]
+    y[L.THETA_PO] = const[L.STOP_OPEN_PO]
+    y[L.THETA_MI] = const[L.STOP_CLOSED_MI]
+    y[L.THETA_TI] = const[L.STOP_CLOSED_TI]
 
 
 @hot_kernel
-def start_state(p, c, y_start, y):
+def start_state(p, const, y_start, y):
     """y = y_start, or the paper's start (initial_state) where its first entry is NaN."""
     if math.isnan(y_start[0]):
-        initial_state(p, c, y)
+        initial_state(p, const, y)
     else:
         for j in range(L.N_STATES):
             y[j] = y_start[j]
 
 
 @hot_kernel
-def fill_breakpoints(p, c, out):
+def fill_breakpoints(p, const, out):
     """The sorted times in (0, T] where a step must end (activation kinks and the beat end)
     into out[:n], without building an array; returns n (near-equal times count once)."""
     period = p[L.HEART_PERIOD]
     delay = p[L.ATRIAL_DELAY]
-    out[0] = c[L.T1]
-    out[1] = c[L.T2]
+    out[0] = const[L.T1]
+    out[1] = const[L.T2]
     out[2] = delay % period
-    out[3] = (delay + c[L.TA]) % period
+    out[3] = (delay + const[L.TA]) % period
     out[4] = period
     for i in range(1, N_BREAKPOINTS):  # insertion sort of five numbers
         x = out[i]
@@ -94,10 +94,10 @@ def fill_breakpoints(p, c, out):
 
 
 @njit(error_model=ERROR_MODEL, cache=True)
-def beat_breakpoints(p, c):
+def beat_breakpoints(p, const):
     """fill_breakpoints as a new array, for callers outside the step loop."""
     out = np.empty(N_BREAKPOINTS)
-    n = fill_breakpoints(p, c, out)
+    n = fill_breakpoints(p, const, out)
     return out[:n]
 
 
@@ -115,7 +115,7 @@ def integrate_beat(p, valve_model, method, controls, workspace, n_breakpoints, h
     error_order = method.error_order
     rtol, atol, dt_fixed = controls.rtol, controls.atol, controls.dt_fixed
     max_steps_per_beat = controls.max_steps_per_beat
-    c, breakpoints, acc, trail = (workspace.constants, workspace.breakpoints, workspace.acc,
+    const, breakpoints, acc, trail = (workspace.constants, workspace.breakpoints, workspace.acc,
                                   workspace.trail)
     y, y_new, k, aux_stages = workspace.y, workspace.y_new, workspace.k, workspace.aux_stages
     scratch_state, scratch_aux, cache = (workspace.scratch_state, workspace.scratch_aux,
@@ -139,7 +139,7 @@ def integrate_beat(p, valve_model, method, controls, workspace, n_breakpoints, h
         if h_try >= remaining * (1.0 - 1e-12):
             h_try = remaining
             lands = True
-        rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, c, held, valve_model,
+        rk_step(tab_c, tab_a, t, y, h_try, k, aux_stages, y_new, p, const, held, valve_model,
                 cache, n_active)
         tally[L.C_RHS_EVALUATIONS] += end
         if adaptive:
@@ -169,12 +169,12 @@ def integrate_beat(p, valve_model, method, controls, workspace, n_breakpoints, h
         if L.HAS_LEAFLETS[valve_model]:
             h_used, t_new, lands = handle_stops(
                 tab_c, tab_a, tab_b, tab_dense, t, y, y_new, k, aux_stages, h_try, h_used,
-                t_new, lands, p, c, held, valve_model, cache, n_active, kinds, taus, quad,
+                t_new, lands, p, const, held, valve_model, cache, n_active, kinds, taus, quad,
                 rtol, atol, min_step, scratch_state, scratch_aux, tally)
         else:
             step_quadratures(tab_b, aux_stages, h_used, quad)
 
-        n_trail = observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, c, quad, acc,
+        n_trail = observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, const, quad, acc,
                                trail, n_trail, scratch_state, scratch_aux)
         t = t_new
         for j in range(L.N_STATES):
@@ -182,7 +182,7 @@ def integrate_beat(p, valve_model, method, controls, workspace, n_breakpoints, h
             k[0, j] = k[end, j]
         for j in range(L.N_AUX):
             aux_stages[0, j] = aux_stages[end, j]
-        n_trail = observe_point(t, y, held, aux_stages, p, c, acc, trail, n_trail, record,
+        n_trail = observe_point(t, y, held, aux_stages, p, const, acc, trail, n_trail, record,
                                 wave, wave_count)
         tally[L.C_STEPS] += 1
         beat_steps += 1
@@ -228,7 +228,7 @@ def integrate_member(p, valve_model, method, controls, y_start, outputs, wavefor
     y_end_out, summary_out, previous_out, counters_out = (outputs.ends, outputs.summaries,
                                                           outputs.previous, outputs.counters)
     record, wave, wave_count = waveform.record, waveform.wave, waveform.wave_count
-    c, breakpoints, y, y_new = (workspace.constants, workspace.breakpoints, workspace.y,
+    const, breakpoints, y, y_new = (workspace.constants, workspace.breakpoints, workspace.y,
                                 workspace.y_new)
     k, aux_stages, cache, held = workspace.k, workspace.aux_stages, workspace.cache, workspace.held
     acc, trail, current = workspace.acc, workspace.trail, workspace.current
@@ -236,8 +236,8 @@ def integrate_member(p, valve_model, method, controls, y_start, outputs, wavefor
     adaptive = error_order > 0
     period = p[L.HEART_PERIOD]
 
-    member_constants(p, valve_model, c)
-    n_breakpoints = fill_breakpoints(p, c, breakpoints)
+    member_constants(p, valve_model, const)
+    n_breakpoints = fill_breakpoints(p, const, breakpoints)
     reset_workspace(k, aux_stages, cache, held, workspace.kinds, workspace.taus, workspace.quad,
                     current)
     n_history = 0
@@ -248,17 +248,17 @@ def integrate_member(p, valve_model, method, controls, y_start, outputs, wavefor
         counters_out[i] = 0
 
     if L.HAS_LEAFLETS[valve_model]:
-        ar_open = area_ratio(c[L.STOP_OPEN_AO], c[L.AREA_RATIO_NORM])
+        ar_open = area_ratio(const[L.STOP_OPEN_AO], const[L.AREA_RATIO_NORM])
     else:
         ar_open = p[L.AR_MAX_AO]
 
-    start_state(p, c, y_start, y)
+    start_state(p, const, y_start, y)
     for j in range(L.N_STATES):
         y_new[j] = y[j]  # rk_step leaves the states past n_active as they are
-    evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
+    evaluate_rhs(0.0, y, k, aux_stages, 0, p, const, held, valve_model, cache)
     if L.HAS_LEAFLETS[valve_model]:
-        initial_holds(y, aux_stages, c, held)
-        evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
+        initial_holds(y, aux_stages, const, held)
+        evaluate_rhs(0.0, y, k, aux_stages, 0, p, const, held, valve_model, cache)
     counters_out[L.C_RHS_EVALUATIONS] = 2
     h = INITIAL_STEP if adaptive else dt_fixed
     status = L.STATUS_OK
@@ -275,12 +275,12 @@ def integrate_member(p, valve_model, method, controls, y_start, outputs, wavefor
                 for i in range(N_SUMMARIES):
                     current[i] = math.nan
                 n_history = 0
-                evaluate_rhs(0.0, y, k, aux_stages, 0, p, c, held, valve_model, cache)
+                evaluate_rhs(0.0, y, k, aux_stages, 0, p, const, held, valve_model, cache)
                 counters_out[L.C_RHS_EVALUATIONS] += 1
         beat_reset(acc, ar_open)
         if record:
             wave_count[0] = 0
-        n_trail = observe_point(0.0, y, held, aux_stages, p, c, acc, trail, 0, record, wave,
+        n_trail = observe_point(0.0, y, held, aux_stages, p, const, acc, trail, 0, record, wave,
                                 wave_count)
         status, h, n_trail = integrate_beat(p, valve_model, method, controls, workspace,
                                             n_breakpoints, h, n_trail, counters_out, waveform)

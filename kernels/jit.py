@@ -1,7 +1,7 @@
 """The ways popsim compiles a kernel.
 
-``kernel``: Numba nopython, cached on disk. ``hot_kernel``: the same for functions that
-allocate nothing, compiled without reference counting. Inlining a function that takes arrays
+``hot_kernel``: Numba nopython, cached on disk, for functions that allocate nothing, compiled
+without reference counting. Inlining a function that takes arrays
 makes Numba emit an atomic incref/decref pair for every array alias it creates; in the step
 loop these cost several times the arithmetic (docs/performance.md). ``hot_part``: a
 hot_kernel that Numba inlines into its caller, for the parts of the step loop (stop handling,
@@ -17,6 +17,5 @@ from numba import njit
 # whole cohort's call.
 ERROR_MODEL = "numpy"
 
-kernel = njit(cache=True, error_model=ERROR_MODEL)
 hot_kernel = njit(cache=True, _nrt=False, error_model=ERROR_MODEL)
 hot_part = njit(cache=True, _nrt=False, inline="always", error_model=ERROR_MODEL)

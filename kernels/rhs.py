@@ -1,6 +1,6 @@
 """The 22-state right-hand side of the closed loop, assembled from heart, vessels and valves.
 
-Work is split by what it depends on: per-member constants ``c`` (kernels/constants.py) are
+Work is split by what it depends on: per-member constants ``const`` (kernels/constants.py) are
 fixed; the geometry of a leaflet angle (area ratio, loss terms of valve 3) is cached per valve
 and recomputed only when the angle changes (a leaflet held at a stop keeps it); only the
 pressures and flows are computed at every call.
@@ -21,31 +21,31 @@ from popsim.kernels.valves import (
 from popsim.kernels.vessels import compliance_pressure_rate, inertance_flow_rate, resistive_flow
 
 @njit(error_model=ERROR_MODEL, cache=True, inline="always")
-def clipped_angle(theta, c, valve):
+def clipped_angle(theta, const, valve):
     """theta clipped to the valve's stops: Runge-Kutta stages probe states past the stops, and
     the area and loss laws are only defined between them (MODEL.md, Area ratio)."""
-    return min(max(theta, c[L.STOP_CLOSED_AO + valve]), c[L.STOP_OPEN_AO + valve])
+    return min(max(theta, const[L.STOP_CLOSED_AO + valve]), const[L.STOP_OPEN_AO + valve])
 
 
 @hot_kernel
-def update_leaflet_geometry(valve, theta, valve_model, c, cache):
+def update_leaflet_geometry(valve, theta, valve_model, const, cache):
     """Area ratio and (under the nozzle law) the angle-dependent loss terms of one valve at
     angle theta."""
-    ar = area_ratio(theta, c[L.AREA_RATIO_NORM])
+    ar = area_ratio(theta, const[L.AREA_RATIO_NORM])
     cache[valve, L.CACHE_THETA] = theta
     cache[valve, L.CACHE_AREA_RATIO] = ar
     if not L.NOZZLE_LAW[valve_model]:
         return
     beta = math.sqrt(ar)
-    d_base = c[L.DIAM_BASE_AO + valve]
+    d_base = const[L.DIAM_BASE_AO + valve]
     d_vc = d_base * beta
     alpha = 0.5 * math.pi - theta
     cache[valve, L.CACHE_D_VC] = d_vc
     cache[valve, L.CACHE_FRICTION_LENGTH] = friction_length(
-        alpha, beta, c[L.CUSP_HEIGHT_AO + valve], d_base, d_vc)
+        alpha, beta, const[L.CUSP_HEIGHT_AO + valve], d_base, d_vc)
     if valve == L.AO or valve == L.PO:
         k_c = contraction_loss(alpha, beta)
-        k_se = expansion_loss(d_vc, c[L.SINUS_DIAM_AO + valve])
+        k_se = expansion_loss(d_vc, const[L.SINUS_DIAM_AO + valve])
         cache[valve, L.CACHE_K_CONTRACTION] = k_c
         cache[valve, L.CACHE_K_EXPANSION] = k_se
         cache[valve, L.CACHE_K_GEOMETRIC] = k_c + k_se  # eq. k_semilunar: K_c + K_f + K_se
@@ -56,7 +56,7 @@ def update_leaflet_geometry(valve, theta, valve_model, c, cache):
 
 
 @njit(error_model=ERROR_MODEL, cache=True, inline="always")
-def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
+def valve_flow(valve, dp, theta, valve_model, p, const, cache, aux, row):
     """Flow through one valve [mL/s]; writes its area ratio, Reynolds number and K_t to aux."""
     if not L.HAS_LEAFLETS[valve_model]:  # a fixed orifice, open while dP > 0
         ar = p[L.AR_MAX_AO + valve]
@@ -64,9 +64,9 @@ def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
         aux[row, L.AUX_RE + valve] = math.nan
         aux[row, L.AUX_KT + valve] = math.nan
         return orifice_flow(p[L.CQ_AO + valve], ar, dp)
-    theta_c = clipped_angle(theta, c, valve)
+    theta_c = clipped_angle(theta, const, valve)
     if cache[valve, L.CACHE_THETA] != theta_c:
-        update_leaflet_geometry(valve, theta_c, valve_model, c, cache)
+        update_leaflet_geometry(valve, theta_c, valve_model, const, cache)
     ar = cache[valve, L.CACHE_AREA_RATIO]
     aux[row, L.AUX_AR + valve] = ar
     if not L.NOZZLE_LAW[valve_model]:
@@ -76,7 +76,7 @@ def valve_flow(valve, dp, theta, valve_model, p, c, cache, aux, row):
     fric = cache[valve, L.CACHE_FRICTION_LENGTH]
     k_geo = cache[valve, L.CACHE_K_GEOMETRIC]
     q, re, x, log_q = nozzle_flow(dp, cache[valve, L.CACHE_D_VC], k_geo, fric,
-                                  c[L.REYNOLDS_TARGET_COEFF], c[L.FLOW_PER_REYNOLDS],
+                                  const[L.REYNOLDS_TARGET_COEFF], const[L.FLOW_PER_REYNOLDS],
                                   cache[valve, L.CACHE_X], cache[valve, L.CACHE_LOG_Q])
     cache[valve, L.CACHE_X] = x
     cache[valve, L.CACHE_LOG_Q] = log_q
@@ -97,9 +97,9 @@ def forward_velocity_squared(q, area_ratio_, area_base):
 
 
 @njit(error_model=ERROR_MODEL, cache=True, inline="always")
-def valve_pressure_differences(t, y, p, c, out, row):
+def valve_pressure_differences(t, y, p, const, out, row):
     """Chamber pressures and dP = P_in - P_out of AO, MI, PO, TI into out (aux layout)."""
-    e_la, e_lv, e_ra, e_rv = elastances(t, p, c)
+    e_la, e_lv, e_ra, e_rv = elastances(t, p, const)
     p_la = chamber_pressure(p[L.LA_P0], e_la, y[L.V_LA], p[L.LA_V0])
     p_lv = chamber_pressure(p[L.LV_P0], e_lv, y[L.V_LV], p[L.LV_V0])
     p_ra = chamber_pressure(p[L.RA_P0], e_ra, y[L.V_RA], p[L.RA_V0])
@@ -115,17 +115,17 @@ def valve_pressure_differences(t, y, p, c, out, row):
 
 
 @njit(error_model=ERROR_MODEL, cache=True, inline="always")
-def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
+def rhs(t, y, dydt, aux, row, p, const, held, valve_model, cache):
     """dy/dt of one member at beat-local time t into dydt[row]; aux[row] receives pressures,
     flows and valve terms. (Rows of 2-D arrays rather than 1-D views: a view per call costs
     two atomic reference-count updates; docs/performance.md.)
 
     held[v] is FREE, HELD_OPEN or HELD_CLOSED: a held leaflet has d theta = d omega = 0
     (MODEL.md, Stops)."""
-    valve_pressure_differences(t, y, p, c, aux, row)
+    valve_pressure_differences(t, y, p, const, aux, row)
     for v in range(L.N_VALVES):
         aux[row, L.AUX_Q + v] = valve_flow(v, aux[row, L.AUX_DP + v], y[L.THETA_AO + 2 * v],
-                                           valve_model, p, c, cache, aux, row)
+                                           valve_model, p, const, cache, aux, row)
     q_ao = aux[row, L.AUX_Q_AO]
     q_mi = aux[row, L.AUX_Q_MI]
     q_po = aux[row, L.AUX_Q_PO]
@@ -133,7 +133,7 @@ def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
     aux[row, L.AUX_FORWARD_DP_AO] = max(aux[row, L.AUX_DP_AO], 0.0)
     aux[row, L.AUX_FORWARD_Q_AO] = max(q_ao, 0.0)
     aux[row, L.AUX_FORWARD_V2_AO] = forward_velocity_squared(q_ao, aux[row, L.AUX_AR_AO],
-                                                             c[L.AREA_BASE_AO])
+                                                             const[L.AREA_BASE_AO])
 
     q_svn = resistive_flow(y[L.P_SVN], aux[row, L.AUX_P_RA], p[L.R_SVN])
     q_pvn = resistive_flow(y[L.P_PVN], aux[row, L.AUX_P_LA], p[L.R_PVN])
@@ -168,7 +168,7 @@ def rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
         else:
             dydt[row, i] = y[i + 1]
             dydt[row, i + 1] = leaflet_angular_acceleration(
-                c[L.LEAFLET_GAIN_AO + v], aux[row, L.AUX_DP + v], y[i])
+                const[L.LEAFLET_GAIN_AO + v], aux[row, L.AUX_DP + v], y[i])
 
 
 @njit(error_model=ERROR_MODEL, cache=True)

@@ -35,7 +35,7 @@ def stage_input(tab_a, i, y, h, k, y_new, n):
 
 
 @hot_kernel
-def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model, cache,
+def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, const, held, valve_model, cache,
             n_active):
     """Stages 1..s-1 of one step of size h from (t, y); y_new receives the propagated solution.
 
@@ -46,7 +46,7 @@ def rk_step(tab_c, tab_a, t, y, h, k, aux_stages, y_new, p, c, held, valve_model
     a module global: Numba's cache cannot key a kernel on a function passed in."""
     for i in range(1, tab_c.shape[0]):
         stage_input(tab_a, i, y, h, k, y_new, n_active)
-        rhs(t + tab_c[i] * h, y_new, k, aux_stages, i, p, c, held, valve_model, cache)
+        rhs(t + tab_c[i] * h, y_new, k, aux_stages, i, p, const, held, valve_model, cache)
 
 
 @hot_part
@@ -93,9 +93,9 @@ def step_factor(err_norm, error_order, rejected_before):
 
 
 @hot_kernel
-def evaluate_rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache):
+def evaluate_rhs(t, y, dydt, aux, row, p, const, held, valve_model, cache):
     """The right-hand side outside the stage loop (start, after events)."""
-    rhs(t, y, dydt, aux, row, p, c, held, valve_model, cache)
+    rhs(t, y, dydt, aux, row, p, const, held, valve_model, cache)
 
 
 @njit(error_model=ERROR_MODEL, cache=True, inline="always")

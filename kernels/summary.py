@@ -167,7 +167,7 @@ def jet_velocity(q, area_ratio_, area_base):
 
 
 @hot_kernel
-def observe_aortic_jet(t, aux, row, p, c, acc):
+def observe_aortic_jet(t, aux, row, p, const, acc):
     """Fold a point's aortic opening, jet velocity and Reynolds number into the beat.
 
     The Doppler reading (ao_peak_velocity_m_s) starts one opening-surge period after the valve
@@ -180,9 +180,9 @@ def observe_aortic_jet(t, aux, row, p, c, acc):
     raw maximum of Q / (A_base A_r) over all forward flow is kept apart."""
     ar = aux[row, L.AUX_AR_AO]
     q_ao = aux[row, L.AUX_Q_AO]
-    acc[L.S_AO_OPEN_AREA_CM2] = max(acc[L.S_AO_OPEN_AREA_CM2], ar * c[L.AREA_BASE_AO] * 1e4)
+    acc[L.S_AO_OPEN_AREA_CM2] = max(acc[L.S_AO_OPEN_AREA_CM2], ar * const[L.AREA_BASE_AO] * 1e4)
     acc[L.S_AO_PEAK_FLOW_ML_S] = max(acc[L.S_AO_PEAK_FLOW_ML_S], q_ao)
-    velocity = jet_velocity(q_ao, ar, c[L.AREA_BASE_AO])
+    velocity = jet_velocity(q_ao, ar, const[L.AREA_BASE_AO])
     if q_ao > 0.0:
         acc[L.S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S] = max(
             acc[L.S_AO_PEAK_VELOCITY_INSTANTANEOUS_M_S], velocity)
@@ -196,7 +196,7 @@ def observe_aortic_jet(t, aux, row, p, c, acc):
         last_ar = acc[A_LAST_AR]
         if t > last_t and last_ar < threshold:  # both NaN at the beat's first point
             t_open = last_t + (t - last_t) * (threshold - last_ar) / (ar - last_ar)
-        e_lv = elastances(t_open, p, c)[1]
+        e_lv = elastances(t_open, p, const)[1]
         window = opening_surge_period(e_lv, p[L.C_AS], p[L.L_AS], p[L.C_SAT])
         acc[L.S_AO_OPENING_TIME_S] = t_open
         acc[L.S_AO_SURGE_WINDOW_S] = window

@@ -11,6 +11,7 @@
 
 from popsim._version import __version__  # noqa: E402,F401
 
+import importlib as _importlib  # noqa: E402
 import importlib.util as _util  # noqa: E402
 import pathlib as _pathlib  # noqa: E402
 
@@ -23,15 +24,26 @@ if not (_pathlib.Path(__file__).parent / "kernels").is_dir() and \
     raise ImportError("popsim is imported from its source tree, which needs an editable "
                       "install: pip install -e .  (or run from another folder)")
 
-__all__ = ["InputError", "SimulationResult", "cohort", "implant", "read", "simulate",
-           "sweep", "__version__"]
+# Every function of the API, by the module that defines it: loaded when first used.
+_LAZY = {
+    "simulate": "popsim.patient.simulate", "SimulationResult": "popsim.patient.simulate",
+    "cohort": "popsim.api.runs", "sweep": "popsim.api.runs", "implant": "popsim.api.runs",
+    "CohortRun": "popsim.api.schedule", "read": "popsim.io.read",
+    "analyze": "popsim.api.analysis", "sensitivity": "popsim.api.analysis",
+    "export": "popsim.api.analysis", "parameters": "popsim.api.analysis",
+    "plot": "popsim.api.analysis", "bench": "popsim.api.analysis",
+    "calibrate_population": "popsim.api.calibration",
+    "calibrate_definition": "popsim.api.calibration",
+    "calibrate_patient": "popsim.api.calibration", "whatif": "popsim.api.calibration",
+}
+__all__ = ["InputError", "__version__", *_LAZY]
 
 
 def __getattr__(name):
-    if name in ("simulate", "SimulationResult"):
-        from popsim.patient import simulate as simulation
-        return getattr(simulation, name)
-    if name in ("cohort", "sweep", "read", "implant"):
-        from popsim import api
-        return getattr(api, name)
+    if name in _LAZY:
+        return getattr(_importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'popsim' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted({*globals(), *_LAZY})

@@ -12,6 +12,11 @@ class InputError(ValueError):
         super().__init__(f"{field} must be {allowed}{got_text}")
 
 
+class MissingInput(InputError, FileNotFoundError):
+    """An input file or folder that is not there: an InputError (one line, exit code 2) that
+    Python code can also catch as FileNotFoundError."""
+
+
 def did_you_mean(given: str, names, describe=None) -> str:
     """"; did you mean NAME?" for the nearest of ``names`` to ``given`` (difflib, in any
     case), with

@@ -25,7 +25,7 @@ from popsim.kernels.integrate import N_WAVE_COLUMNS, simulate_member
 from popsim.kernels.tableaus import METHODS
 from popsim.devices import DEVICES, cuda_unavailable
 from popsim.errors import InputError
-from popsim.model.defaults import PAPER_ATOL, PAPER_RTOL
+from popsim.model.defaults import METHOD_NAMES, PAPER_ATOL, PAPER_RTOL
 from popsim.model.tables import STATUSES
 from popsim.model.valve_models import VALVE_MODEL_TABLE
 
@@ -43,7 +43,7 @@ ATOL_RANGE = (1e-14, 1.0)
 
 @dataclass(frozen=True)
 class SolverSettings:
-    method: str = "tsit5"
+    method: str = METHOD_NAMES[0]
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
     dt: float | None = None          # fixed step of rk4 [s]

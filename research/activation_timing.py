@@ -20,7 +20,7 @@ import pandas as pd  # noqa: E402
 from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.cohorts.spec import DEFAULT_SPEC, load_spec, parse_spec  # noqa: E402
 from popsim import simulate  # noqa: E402
-from popsim.virtual_cohort.members import CohortRequest  # noqa: E402
+from popsim.virtual_cohort.request import CohortRequest  # noqa: E402
 from popsim.virtual_cohort.run import run_to_parquet  # noqa: E402
 
 FIGURES = Path(__file__).resolve().parents[1] / "docs" / "figures"
@@ -31,7 +31,7 @@ def ejection_time(rate, t1, relaxation):
     """The paper's patient (M3, no stenosis) at this heart rate with T1 [s] and
     T2 = T1 + relaxation T: its ejection time [s] in the last of 15 beats."""
     period = 60.0 / rate
-    r = simulate("M3", 1, beats=15, overrides={"heart_period": period,
+    r = simulate("M3", 1, beats=15, sets={"heart_period": period,
                                                "t1_fraction": t1 / period,
                                                "t2_fraction": t1 / period + relaxation})
     return r.summary["ao_forward_time_s"]

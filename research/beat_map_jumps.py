@@ -22,7 +22,8 @@ import numpy as np
 
 from popsim.kernels import layout as L
 from popsim.solver import run_cohort
-from popsim.virtual_cohort.members import CohortRequest, build_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.starts import build_members
 
 
 def beat_starts(n: int, beats: int, seed: int) -> np.ndarray:

@@ -11,7 +11,7 @@ the other members test:
 
 1. Pilots exact: the fitted start learns from pilots run to the steady tolerance (1e-3), so
    their end states are off the cycle by about 0.1%, the size of the fit's error. Refit the
-   same quadratic ridge regression (popsim.virtual_cohort.members.cycle_state_fit) on exact cycle
+   same quadratic ridge regression (popsim.virtual_cohort.starts.cycle_state_fit) on exact cycle
    states (each learning member run to a beat-to-beat change of 1e-6) and count the beats
    from its starts.
 2. A learned jump after two beats: regress the remaining distance to the cycle, y* - y2, on
@@ -33,8 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from popsim.kernels import layout as L
-from popsim.virtual_cohort.members import (
-    CohortRequest, build_members, conform_starts, cycle_state_fit, pilot_count,
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.starts import (
+    build_members, conform_starts, cycle_state_fit, pilot_count,
 )
 from popsim.solver import run_cohort
 

@@ -34,7 +34,8 @@ from rodas import rodas_beats, tableau_args as rodas_args  # research/rodas.py
 from popsim.bench.comparison import state_error
 from popsim.solver import SolverSettings, run_cohort
 from popsim.kernels import layout as L
-from popsim.virtual_cohort.members import CohortRequest, sample_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import sample_members
 
 BEATS = 10
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import tomllib
 
-from popsim.calibration.definition import definition_toml
+from popsim.calibration.toml_text import definition_toml
 from popsim.cohorts.spec import DEFAULT_SPEC, parse_spec
 
 WIDENED = ("lv_es", "lv_ed", "r_sar", "c_sat")

@@ -174,7 +174,7 @@ def against_targets(path: str, names: list[str]) -> None:
     cohort, unweighted: distance of the mean in target SDs and the SD ratio; then the
     effective sample size of the weights the cohort would need to meet them all."""
     from popsim.calibration.definition_run import fitting_targets
-    from popsim.calibration.iterations import effective_size, selected_rows
+    from popsim.calibration.definition import effective_size, selected_rows
     from popsim.calibration.population import fit_population
     from popsim.calibration.targets import load_targets
     frame = popsim.read(path)

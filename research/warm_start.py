@@ -11,7 +11,7 @@ import sys
 import tomllib
 from pathlib import Path
 
-from popsim.calibration.definition import definition_toml
+from popsim.calibration.toml_text import definition_toml
 from popsim.cohorts.spec import DEFAULT_SPEC, parse_spec
 
 WIDE_SPEC = DEFAULT_SPEC.with_name("wide_adult_aortic_stenosis.toml")

@@ -17,10 +17,10 @@ from SALib.sample import sobol as sobol_sample
 
 from popsim.cohorts.spec import CohortSpec
 from popsim.model.body import complete_body
-from popsim.virtual_cohort.members import (
-    CohortRequest, Members, group_starts, run_chunk, set_activation_timing, set_opening,
-    start_description,
-)
+from popsim.virtual_cohort.batches import run_chunk
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import Members, set_activation_timing, set_opening
+from popsim.virtual_cohort.starts import group_starts, start_description
 from popsim.model.matrix import check_members, parameter_matrix
 from popsim.errors import InputError, RunFailed
 from popsim.model.parameters import PARAMETER_INDEX, PARAMETERS, default_vector

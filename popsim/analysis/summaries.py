@@ -40,11 +40,29 @@ def read_results(path: str | Path, columns: list[str] | None = None,
     return frame
 
 
+def is_sweep(frame: pd.DataFrame) -> bool:
+    """Whether a table is a sweep, the same patients at several opening areas: as its file's
+    request says where the table carries it (popsim.read, popsim.sweep); else from its rows,
+    each patient once at every area; a file of a popsim that labelled a sweep's grade 'area A'
+    by those labels."""
+    request = frame.attrs.get("popsim", {}).get("request")
+    fingerprint = request.get("fingerprint") if isinstance(request, dict) else None
+    if isinstance(fingerprint, dict) and "areas" in fingerprint:
+        return fingerprint["areas"] is not None
+    if "grade" in frame and len(frame) and \
+            frame["grade"].astype(str).str.startswith("area ").all():
+        return True
+    if not {"patient_id", "area_cm2"} <= set(frame.columns) or \
+            not frame["patient_id"].duplicated().any():
+        return False
+    pairs = frame[["patient_id", "area_cm2"]].round({"area_cm2": 6})
+    return not pairs.duplicated().any() and \
+        len(frame) == pairs.patient_id.nunique() * pairs.area_cm2.nunique()
+
+
 def grouping(frame: pd.DataFrame) -> str:
-    """Group by the opening area in a sweep (one grade label 'area A' per area), else grade."""
-    if "grade" in frame and frame["grade"].astype(str).str.startswith("area ").all():
-        return "area_cm2"
-    return "grade"
+    """Group by the opening area in a sweep, else by grade."""
+    return "area_cm2" if is_sweep(frame) else "grade"
 
 
 def describe(frame: pd.DataFrame, by: str | None = None,
@@ -65,7 +83,7 @@ def describe(frame: pd.DataFrame, by: str | None = None,
     if ok.empty:
         raise InputError("RESULTS", "a table with members of status ok")
     rows = []
-    keys = ok[by].round(6) if by == "area_cm2" else ok[by]
+    keys = ok[by].round(6) if by == "area_cm2" else with_empty_group(ok[by])
     groups = dict(list(ok.groupby(keys, sort=True, observed=True)))
     if by == "grade":  # clinical order, then anything else (paper cases, sweep areas)
         order = [g for g in GRADES if g in groups] + [g for g in groups if g not in GRADES]
@@ -96,6 +114,23 @@ def describe(frame: pd.DataFrame, by: str | None = None,
     return pd.DataFrame(rows)
 
 
+def as_text(values: pd.Series) -> pd.Series:
+    """A column's values as text, empty where a categorical or text column has none (NaN: a
+    member without a grade or class, as popsim.read gives it); numbers as str gives them."""
+    if pd.api.types.is_numeric_dtype(values.dtype) and not isinstance(
+            values.dtype, pd.CategoricalDtype):
+        return values.astype(str)
+    return values.astype(object).where(values.notna(), "").astype(str)
+
+
+def with_empty_group(keys: pd.Series) -> pd.Series:
+    """Group keys with the members of a categorical column that have no value (NaN) in a
+    group of their own, '' (after the categories), as text columns keep them."""
+    if isinstance(keys.dtype, pd.CategoricalDtype) and keys.isna().any():
+        return keys.cat.add_categories([""]).fillna("")
+    return keys
+
+
 def shares(values: pd.Series, column: str, label: str, weights: np.ndarray | None = None):
     """(quantity, n, share) rows: the share of True for a boolean column, else the share of each
     non-empty value among the members that have one; weighted by ``weights`` if given."""
@@ -105,7 +140,7 @@ def shares(values: pd.Series, column: str, label: str, weights: np.ndarray | Non
         yield column, len(values), (float(np.sum(weights * values) / total) if total > 0
                                     else np.nan)
         return
-    text = values.astype(str).to_numpy()
+    text = as_text(values).to_numpy()
     present = text != ""
     total = np.sum(weights[present])
     for value in sorted(set(text[present])):

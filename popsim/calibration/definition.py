@@ -1,37 +1,38 @@
 """A cohort definition fitted to a real population (popsim calibrate definition): a generator
 whose unweighted draws match published statistics, where calibrate population leaves weights.
+The numerics only: weights in, a definition's text out, no files and no printing (the run,
+with its files and its words, is calibration/definition_run.py).
 
 One step: weight a cohort to the targets (maximum-entropy weights, calibration/population.py);
 fit each chosen parameter's weighted draws by maximum likelihood in the definition's families,
 truncated to the wide range it was explored on (fit_marginal); fit their dependence as a
 Gaussian copula on the normal scores of the fitted marginals (fit_copula). Then draw a cohort
-from the new definition and weight it again: where the weights are near equal (effective
-sample size near the cohort's size) the definition needs none, otherwise the step repeats
-from the new cohort. docs/population.md argues the method and shows what it gives.
+from the new definition and weight it again (calibrate_definition): where the weights are near
+equal (effective sample size near the cohort's size) the definition needs none, otherwise the
+step repeats from the new cohort. docs/population.md argues the method and shows what it gives.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import tomllib
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import pandas as pd
 from scipy import optimize, special
 
-from popsim.calibration.population import PopulationFit
-from popsim.cohorts.copula import cholesky_factor, normal_quantile, truncated_cdf
+from popsim.analysis.statistics import weighted_mean_sd
+from popsim.calibration.population import PopulationFit, applicable, fit_population, selected
+from popsim.calibration.toml_text import definition_text
+from popsim.cohorts.copula import cholesky_factor, normal_quantile, truncated_cdf, value_moments
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, parse_spec
 from popsim.errors import InputError, RunFailed
-from popsim.analysis.statistics import weighted_mean_sd
+from popsim.model.defaults import ACCEPT_SHARE
 
 FAMILIES = ("normal", "lognormal")
 CORRELATION_DIGITS = 3
 MIN_CORRELATION = 0.02   # normal-score correlations smaller than this are left out (noise)
-DIGITS = 6               # significant digits of a fitted number
 SHARED_SLACK = 0.02      # of a standardised moment: how far groups' populations may differ
 
 
@@ -112,10 +113,10 @@ def _fit_family(family: str, x: np.ndarray, w: np.ndarray, low: float,
     log_likelihood = -float(result.fun)
     if family == "normal":
         return mu, sigma, log_likelihood
-    mean = math.exp(mu + 0.5 * sigma ** 2)
+    mean, sd = value_moments(mu, sigma)
     if not low <= mean <= high:  # the definition needs the mean inside the range
         return None
-    return mean, mean * math.sqrt(math.expm1(sigma ** 2)), log_likelihood - float(np.sum(w * y))
+    return mean, sd, log_likelihood - float(np.sum(w * y))
 
 
 def fit_marginal(name: str, x: np.ndarray, w: np.ndarray, low, high, male=None,
@@ -263,94 +264,120 @@ def shared_population(table: pd.DataFrame, groups: list[np.ndarray], names: list
     return moments * covered[:, None], np.full(moments.shape[1], slack)
 
 
-# ------------------------------------------------------------------------------- the file
+# ------------------------------------------------------------------------- the iterations
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value) if isinstance(value, int) or math.isfinite(value) else (
-            "inf" if value > 0 else "-inf")
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"no TOML for {value!r}")
+@dataclass(frozen=True)
+class Iteration:
+    number: int
+    text: str                 # the definition this iteration fitted
+    members: int              # usable members of its cohort that a targets file describes
+                              # (its selection applied)
+    effective_size: float     # of the weights that cohort needs to meet the targets
+    report: pd.DataFrame      # calibrate population's report on that cohort
 
-
-def _table(header: str, entries: dict) -> list[str]:
-    return [header, *(f"{key} = {_toml_value(value)}" for key, value in entries.items()), ""]
+    @property
+    def share(self) -> float:
+        return self.effective_size / max(self.members, 1)
 
 
-def definition_toml(data: dict, comments: tuple[str, ...] = ()) -> str:
-    """A definition's parsed TOML (``tomllib.loads``) written back: its [cohort], its
-    [parameters], [body] and [timing] tables in their order, its [[correlations]]; the
-    ``comments`` first, one per line."""
-    lines = [f"# {line}" for line in comments] + ([""] if comments else [])
-    lines += _table("[cohort]", data.get("cohort", {}))
-    for section in ("parameters", "body", "timing"):
-        for name, entry in data.get(section, {}).items():
-            lines += _table(f"[{section}.{name}]", entry)
-    for entry in data.get("correlations", []):
-        lines += _table("[[correlations]]", entry)
-    return "\n".join(lines)
+@dataclass(frozen=True)
+class Stage:
+    """Where the iterations are, as they tell their ``report``: the wide cohort weighed
+    (number 0), iteration k's definition fitted (its ``text``; its cohort not drawn yet), or
+    iteration k's cohort weighed (the ``effective_size`` of the weights it needs, of
+    ``members``)."""
+    number: int
+    text: str | None = None
+    effective_size: float | None = None
+    members: int | None = None
 
 
-def _rounded(x: float) -> float:
-    return float(f"{x:.{DIGITS}g}")
+def _rows_of_any(table: pd.DataFrame, target_sets, rows_of) -> np.ndarray:
+    """The rows that ``rows_of(table, targets)`` gives for at least one targets file."""
+    mask = np.zeros(len(table), dtype=bool)
+    for targets in target_sets:
+        mask |= rows_of(table, targets)
+    return mask
 
 
-def _pair(values: tuple[float, float]):
-    """A fitted (female, male) pair as the definition writes it: one number where equal."""
-    female, male = map(_rounded, values)
-    return female if female == male else {"female": female, "male": male}
+def covered_rows(table: pd.DataFrame, target_sets) -> np.ndarray:
+    """The rows that at least one targets file describes."""
+    return _rows_of_any(table, target_sets, applicable)
 
 
-def _fitted_entry(m: FittedMarginal, entry: dict, provenance: str) -> dict:
-    """A fitted quantity's table: its fitted distribution in the wide range, and whatever
-    else the wide table says that is not a distribution's (the timing law's slope)."""
-    kept = {k: v for k, v in entry.items()
-            if k not in ("distribution", "mean", "sd", "low", "high", "source", "unit")}
-    return {"distribution": m.distribution, "mean": _pair(m.mean), "sd": _pair(m.sd),
-            "low": entry["low"], "high": entry["high"], **kept,
-            "source": f"fitted ({m.distribution}, weighted maximum likelihood truncated to "
-                      f"[{entry['low']}, {entry['high']}]): {provenance}. Wide prior: "
-                      f"{entry.get('source', '')}"}
+def member_groups(table: pd.DataFrame, target_sets) -> list[np.ndarray]:
+    """The covered rows split by which targets files describe them (one group per set of
+    files), the largest first."""
+    cover = np.column_stack([applicable(table, t) for t in target_sets])
+    keys = {tuple(row) for row in cover if row.any()}
+    groups = [np.all(cover == np.array(key), axis=1) for key in keys]
+    return sorted(groups, key=lambda g: -g.sum())
 
 
-def definition_text(wide: CohortSpec, marginals: list[FittedMarginal], names: list[str],
-                    correlation: np.ndarray, male_fraction: float | None,
-                    provenance: str) -> str:
-    """The fitted definition as TOML: the wide definition's tables in its order, the fitted
-    ones replaced (each source saying how it was fitted, and what the wide prior was), the
-    copula as [[correlations]], every other number and its source as the wide one had it."""
-    data = tomllib.loads(wide.text)
-    head = dict(data.get("cohort", {}))
-    wide_name = head.get("name", "a wide definition")
-    head["name"] = f"{wide_name}-fitted"
-    head["description"] = f"Fitted by popsim calibrate definition from {wide_name}: {provenance}"
-    if male_fraction is not None:
-        head["male_fraction"] = _rounded(male_fraction)
-        head["male_fraction_source"] = f"fitted (share of men, weighted): {provenance}"
-    lines = ["# A cohort definition fitted by popsim calibrate definition (docs/population.md).",
-             "# Every number not fitted keeps the wide definition's value and source.", ""]
-    lines += _table("[cohort]", head)
-    fitted = {m.name: m for m in marginals}
-    for section in ("parameters", "body", "timing"):
-        for name, entry in data.get(section, {}).items():
-            if name in fitted:
-                entry = _fitted_entry(fitted[name], entry, provenance)
-            lines += _table(f"[{section}.{name}]", entry)
-    for i in range(len(names)):
-        for j in range(i + 1, len(names)):
-            if correlation[i, j] != 0.0:
-                lines += _table("[[correlations]]", {
-                    "between": [names[i], names[j]], "r": float(correlation[i, j]),
-                    "source": f"fitted (weighted correlation of normal scores): {provenance}"})
-    return "\n".join(lines)
+def weigh(table: pd.DataFrame, target_sets, names: list[str]) -> PopulationFit:
+    """Maximum-entropy weights to the targets, the groups of members held to one population
+    in the parameters ``names`` (shared_population)."""
+    extra = shared_population(table, member_groups(table, target_sets), names) if names \
+        else None
+    return fit_population(table, target_sets, extra)
 
 
-def text_digest(text: str) -> str:
-    return hashlib.sha256(text.encode()).hexdigest()[:12]
+def selected_rows(table: pd.DataFrame, target_sets) -> np.ndarray:
+    """The rows that at least one targets file's statistics describe (its selection kept)."""
+    return _rows_of_any(table, target_sets, selected)
+
+
+def effective_size(fit: PopulationFit, covered: np.ndarray) -> tuple[float, int]:
+    """Kish's effective size of the weights over the usable ``covered`` rows (those the
+    targets constrain: selected_rows), and their count."""
+    w = fit.weight[covered & fit.usable]
+    return (float(w.sum() ** 2 / np.sum(w ** 2)) if w.sum() > 0 else 0.0), int(w.size)
+
+
+def calibrate_definition(wide: CohortSpec, table: pd.DataFrame, target_sets, names: list[str],
+                         simulate: Callable[[str, int], pd.DataFrame], iterations: int,
+                         about: str, report: Callable[[Stage], None] = lambda stage: None,
+                         accept_share: float = ACCEPT_SHARE,
+                         couple_body: bool = False) -> list[Iteration]:
+    """Up to ``iterations`` fits of ``names`` in the wide definition to ``target_sets``,
+    starting from ``table`` (a cohort drawn from ``wide``); ``simulate(text, k)`` draws and
+    runs iteration k's cohort from a definition's text. ``about`` names the wide cohort and
+    the targets in every fitted source. Stops early where an iteration's cohort needs weights
+    (to the targets alone) of an effective size of at least ``accept_share`` of its
+    members. ``couple_body``: body size joins the copula (coupled_body). ``report`` is told
+    each Stage as it is reached."""
+    male_wanted = any(t.male_fraction is not None for t in target_sets)
+    # the circulation's parameters and the timing law's share are held to one population
+    # across groups; body size (a covariate of the indexed measures only), where fitted, is
+    # not: holding it too costs most of the effective sample size (docs/population.md)
+    shared = [name for name in names if name not in {d.name for d in wide.body}]
+    fit = weigh(table, target_sets, shared)
+    covered = covered_rows(table, target_sets)
+    size, members = effective_size(fit, selected_rows(table, target_sets))
+    report(Stage(0, None, size, members))
+    history: list[Iteration] = []
+    for k in range(1, iterations + 1):
+        provenance = f"iteration {k}, {about}"
+        fitted = fit_definition(wide, table, fit, covered, names, provenance, male_wanted,
+                                couple_body)
+        report(Stage(k, fitted.text))
+        table = simulate(fitted.text, k)
+        fit = weigh(table, target_sets, shared)
+        covered = covered_rows(table, target_sets)
+        # how near the definition is: the weights its cohort needs to meet the targets alone
+        # (the shared-population constraints are the fit's, and a cohort drawn from one
+        # definition meets them but for sampling noise)
+        plain = fit_population(table, target_sets)
+        size, members = effective_size(plain, selected_rows(table, target_sets))
+        history.append(Iteration(k, fitted.text, members, size, plain.report))
+        report(Stage(k, fitted.text, size, members))
+        if size >= accept_share * members:
+            break
+    return history
+
+
+def best_iteration(history: list[Iteration]) -> Iteration:
+    """The iteration the fit ends at: the last. (Where the targets conflict under the model,
+    the effective sample size settles near a level of its own and wanders by sampling noise,
+    while the cohort's SDs go on approaching the targets': docs/population.md.)"""
+    return history[-1]

@@ -1,10 +1,10 @@
 """popsim calibrate definition as a run: its inputs checked before any work, each iteration's
 definition and cohorts kept in OUT.iterations/ (so an interrupted run resumes), the fitted
-definition written atomically."""
+definition written atomically, the progress and the summary in words. The numerics are
+calibration/definition.py's."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 import warnings
@@ -14,24 +14,28 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from popsim.calibration.definition import check_fit_names, fittable, text_digest
-from popsim.calibration.iterations import Iteration, best_iteration, calibrate_definition
-from popsim.model.defaults import ACCEPT_SHARE
+from popsim.calibration.definition import (
+    Iteration, Stage, best_iteration, calibrate_definition, check_fit_names, fittable,
+)
 from popsim.calibration.observables import OBSERVABLE_INDEX
 from popsim.calibration.population import minimum_members
 from popsim.calibration.targets import TargetSet, load_targets
+from popsim.calibration.toml_text import text_digest
 from popsim.cohorts.grades import check_grade
 from popsim.cohorts.spec import CohortSpec, parse_spec
-from popsim.solver import SolverSettings
 from popsim.errors import InputError, PopsimWarning
+from popsim.io.chunks import file_digest, parts_directory
 from popsim.io.files import atomic_path, load_json
 from popsim.io.guard import OutputLock, check_not_an_input, check_output_path, check_unlocked
+from popsim.model.defaults import ACCEPT_SHARE, DEFINITION_ITERATIONS, DEFINITION_SEED
+from popsim.solver import SolverSettings
 from popsim.progress import Progress
 from popsim.io.read import read
 from popsim.virtual_cohort.run import run_to_parquet
-from popsim.virtual_cohort.members import CohortRequest
+from popsim.virtual_cohort.request import CohortRequest
 
 MAX_ITERATIONS = 20
+ITERATIONS, SEED = DEFINITION_ITERATIONS, DEFINITION_SEED
 
 
 def fitting_targets(targets: TargetSet) -> TargetSet:
@@ -124,16 +128,19 @@ class DefinitionRun:
     quiet: bool
     accept: float = ACCEPT_SHARE
     couple_body: bool = False
+    command: str | None = None  # what made the file (None: this process's command line)
 
     @classmethod
-    def prepare(cls, paths, targets, out: Path, fit: str | None, iterations: int,
+    def prepare(cls, paths, targets, out: Path, fit: str | None, iterations: int,  # noqa: PLR0913
                 members: int | None, seed: int, resume: bool, quiet: bool,
                 accept: float = ACCEPT_SHARE, couple_body: bool = False,
-                overwrite: bool = False) -> "DefinitionRun":
+                overwrite: bool = False, command: str | None = None) -> "DefinitionRun":
         """Every check that can refuse the run, before any work: an output that is one of
         the inputs (a targets file, say) or an existing definition without ``overwrite``,
         another writer, the options, the wide files (one definition, one valve model), the
-        members the targets need, and on --resume the settings the run began with."""
+        members the targets need, and on --resume the settings the run began with.
+        ``command``: what the written definition says made it (default: the command line,
+        less --resume)."""
         out = Path(out)
         check_not_an_input(out, [*map(Path, paths), *map(Path, targets)])
         check_unlocked(out)
@@ -151,15 +158,14 @@ class DefinitionRun:
         names = fittable(spec) if fit is None else [n.strip() for n in fit.split(",")]
         target_sets = [fitting_targets(load_targets(t)) for t in targets]
         run = cls(wides, spec, target_sets, check_fit_names(spec, names), out, iterations,
-                  members, seed, resume, quiet, accept, couple_body)
+                  members, seed, resume, quiet, accept, couple_body, command)
         run.check_members()
         run.check_settings()
         return run
 
     def settings(self) -> dict:
         """What decides the iterations' cohorts and fits: a resume must match it."""
-        return {"wide": [hashlib.sha256(w.path.read_bytes()).hexdigest()[:16]
-                         for w in self.wides],
+        return {"wide": [file_digest(w.path)[:16] for w in self.wides],
                 "targets": [text_digest(t.text) for t in self.target_sets],
                 "fit": self.names, "members": self.members, "seed": self.seed,
                 "accept": self.accept, "couple_body": self.couple_body}
@@ -216,8 +222,7 @@ class DefinitionRun:
         files = ", ".join(f"{w.path.name} ({len(w.frame)} members of grade "
                           f"{w.fingerprint['grade']}, seed {w.fingerprint['seed']})"
                           for w in self.wides)
-        targets = "; ".join(f"{t.name} ({hashlib.sha256(t.text.encode()).hexdigest()[:12]})"
-                            for t in self.target_sets)
+        targets = "; ".join(f"{t.name} ({text_digest(t.text)})" for t in self.target_sets)
         return (f"wide cohort {files}, valve {self.wides[0].fingerprint['valve']}; "
                 f"maximum-entropy weights to targets {targets}; iteration cohorts of seed "
                 f"{self.seed} + iteration")
@@ -241,33 +246,60 @@ class DefinitionRun:
                 continue
             progress = Progress(request.size, quiet=self.quiet)
             try:
-                run_to_parquet(request, path, resume=path.with_name(
-                    path.name + ".parts").exists(), progress=progress)
+                run_to_parquet(request, path, resume=parts_directory(path).exists(),
+                               progress=progress)
             finally:
                 progress.close()
             frames.append(read(path))
         return pd.concat(frames, ignore_index=True)
 
     def execute(self) -> str:
-        """Run the iterations, write the best definition; the summary as text. The run holds
-        OUT's lock throughout, so a second run on the same --out is refused by name."""
-        def report(line: str) -> None:
+        """Run the iterations, write the best definition; the summary as text."""
+        return self.iterate().report
+
+    def iterate(self) -> "FittedRun":
+        """Run the iterations and write the best definition (each step said on standard
+        error unless ``quiet``). The run holds OUT's lock throughout, so a second run on the
+        same --out is refused by name."""
+        def report(stage: Stage) -> None:
             if not self.quiet:
-                print(f"calibrate definition: {line}", file=sys.stderr)
+                print(f"calibrate definition: {stage_line(stage)}", file=sys.stderr)
 
         table = pd.concat([w.frame for w in self.wides], ignore_index=True)
-        command = " ".join(["popsim", *(a for a in sys.argv[1:] if a != "--resume")])
+        command = self.command if self.command is not None else \
+            " ".join(["popsim", *(a for a in sys.argv[1:] if a != "--resume")])
         with OutputLock(self.out, command):
             history = calibrate_definition(self.spec, table, self.target_sets, self.names,
                                            self.simulate, self.iterations, self.about, report,
                                            self.accept, self.couple_body)
             best = best_iteration(history)
+            text = (f"# Made by: {command}\n# (iteration {best.number} of {len(history)}: its "
+                    f"cohort needs weights of effective size {best.share:.0%} of its members "
+                    f"to meet the targets)\n{best.text}")
             with atomic_path(self.out) as tmp:
-                tmp.write_text(f"# Made by: {command}\n# (iteration {best.number} of "
-                               f"{len(history)}: its cohort needs weights of effective size "
-                               f"{best.share:.0%} of its members to meet the targets)\n"
-                               f"{best.text}")
-        return describe_run(history, best, self.out)
+                tmp.write_text(text)
+        return FittedRun(history, best, text, describe_run(history, best, self.out))
+
+
+@dataclass(frozen=True)
+class FittedRun:
+    history: list[Iteration]
+    best: Iteration            # the iteration whose definition was written
+    text: str                  # the definition file as written
+    report: str                # describe_run's summary
+
+
+def stage_line(stage: Stage) -> str:
+    """A stage of the iterations as the run says it."""
+    size, members = stage.effective_size, stage.members
+    if stage.number == 0:
+        return (f"wide cohort: effective sample size {size:.0f} of {members} members the "
+                "targets describe")
+    if size is None:
+        return f"iteration {stage.number}: definition {text_digest(stage.text)} fitted; " \
+               "drawing its cohort"
+    return (f"iteration {stage.number}: its cohort needs weights of effective size "
+            f"{size:.0f} of {members} members ({size / max(members, 1):.0%})")
 
 
 def saved_cohort(path: Path, text: str, n: int) -> pd.DataFrame | None:

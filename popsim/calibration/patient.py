@@ -25,16 +25,10 @@ The patient TOML:
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
-import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
 
 from popsim.calibration.fields import known_keys, known_tables, number, parse_toml, read_text
 from popsim.calibration.observables import (
@@ -46,35 +40,22 @@ from popsim.cohorts.copula import (
 )
 from popsim.cohorts.sampler import draw_distribution, parameter_values
 from popsim.cohorts.spec import CohortSpec, ParameterDistribution, load_spec
-from popsim.solver import run_cohort
-from popsim.errors import InputError, PopsimWarning, RunFailed
-from popsim.io.files import METADATA_PREFIX, with_metadata
+from popsim.errors import InputError
 from popsim.kernels import layout
 from popsim.model.cases import base_area_cm2, set_opening_ratio
+from popsim.model.defaults import DEFAULT_VALVE
 from popsim.model.matrix import apply_timing_law, parameter_matrix, valid_members
 from popsim.model.parameters import PARAMETER_INDEX, default_vector
-from popsim.virtual_cohort.rows import chunk_table, output_metadata
 from popsim.model.tables import SUMMARY_NAMES
 from popsim.model.valve_models import valve_model_code
-from popsim.virtual_cohort.members import (
-    MAX_BEATS, MIN_BEATS, STEADY_TOL, CohortRequest, Members, cohort_settings, conform_starts,
-    nominal_limit_cycle, rescaled_starts,
-)
+from popsim.solver import run_cohort
+from popsim.model.defaults import MAX_BEATS, MIN_BEATS, STEADY_TOL
+from popsim.virtual_cohort.request import CohortRequest, cohort_settings
+from popsim.virtual_cohort.starts import conform_starts, nominal_limit_cycle, rescaled_starts
 
 AREA = "area_cm2"
 AREA_PRIOR = (0.3, 2.5)  # cm2: the opening area's prior, uniform (at most the member's A_base)
 BODY = ("height_cm", "weight_kg")
-# A parameter is identified where the data shrink its prior standard deviation by at least
-# this share.
-IDENTIFIED_SHRINKAGE = 0.3
-# Below this mean acceptance the walkers have barely left their starts: no posterior. A
-# well-mixed affine-invariant ensemble accepts 0.2-0.5 (Foreman-Mackey et al. 2013).
-MIN_ACCEPTANCE = 0.01
-# emcee's rule for a trustworthy estimate of the integrated autocorrelation time, and so of the
-# posterior: a chain (after burn-in) at least this many autocorrelation times long
-# (Foreman-Mackey et al. 2013; emcee's get_autocorr_time, tol=50).
-AUTOCORRELATION_LENGTHS = 50
-MIN_STEPS = 20
 
 
 @dataclass(frozen=True)
@@ -148,7 +129,7 @@ class PatientModel:
     """The posterior's ingredients for one patient: which parameters are free, their prior,
     the map to the kernel's parameter vectors, and the likelihood (evaluated as one cohort)."""
     patient: Patient
-    valve: str = "M3"
+    valve: str = DEFAULT_VALVE
     spec: CohortSpec = field(default_factory=load_spec)
     archive_states: list = field(default_factory=list)
     archive_points: list = field(default_factory=list)
@@ -296,200 +277,14 @@ def log_density(d: ParameterDistribution, sex: int, x: np.ndarray) -> np.ndarray
     return np.where(inside, out, -np.inf)
 
 
-@dataclass(frozen=True)
-class Posterior:
-    names: list[str]
-    samples: np.ndarray          # [sample, coordinate]
-    prior_sd: np.ndarray
-    acceptance: float
-    evaluations: int
-    walkers: int
-    steps: int
-    autocorrelation: np.ndarray  # emcee's integrated autocorrelation time per coordinate, steps
-
-    @property
-    def kept_steps(self) -> int:
-        """Steps after burn-in (the first half)."""
-        return self.steps - self.steps // 2
-
-    @property
-    def converged(self) -> bool:
-        """Whether the chain meets emcee's rule: at least AUTOCORRELATION_LENGTHS times its
-        largest autocorrelation time long."""
-        return bool(self.kept_steps >= AUTOCORRELATION_LENGTHS * self.autocorrelation.max())
-
-    @property
-    def thin(self) -> int:
-        """Steps between kept draws: half the largest autocorrelation time."""
-        return max(1, int(np.ceil(self.autocorrelation.max() / 2)))
-
-    def draws(self) -> np.ndarray:
-        """The distinct draws of the chain thinned by ``thin`` (a rejected move repeats the
-        walker's state: repeats are one draw), [draw, coordinate], in chain order."""
-        by_walker = self.samples.reshape(self.kept_steps, self.walkers, -1)[::self.thin]
-        flat = by_walker.reshape(-1, self.samples.shape[1])
-        _, first = np.unique(flat, axis=0, return_index=True)
-        return flat[np.sort(first)]
-
-    def diagnostics(self) -> dict:
-        """The chain's convergence as the command prints and stores it."""
-        tau = float(self.autocorrelation.max())
-        return {"walkers": self.walkers, "steps": self.steps, "burn_in": self.steps // 2,
-                "acceptance": self.acceptance, "autocorrelation_time_max": tau,
-                "steps_needed": int(np.ceil(2 * AUTOCORRELATION_LENGTHS * tau)),
-                "effective_draws": float(self.walkers * self.kept_steps / tau),
-                "thin": self.thin, "distinct_draws": int(len(self.draws())),
-                "converged": self.converged}
-
-    def convergence_text(self) -> str:
-        """One line on the chain; a warning's words where it is too short for emcee's rule."""
-        d = self.diagnostics()
-        line = (f"acceptance {d['acceptance']:.2f}; autocorrelation time up to "
-                f"{d['autocorrelation_time_max']:.1f} steps over {self.kept_steps} steps after "
-                f"burn-in (about {d['effective_draws']:.0f} independent draws)")
-        if self.converged:
-            return line
-        return (line + f": too short for emcee's rule of {AUTOCORRELATION_LENGTHS} "
-                "autocorrelation times, so the posterior and its intervals are not to be "
-                f"trusted yet (--steps {d['steps_needed']} or more)")
-
-    def summary(self) -> pd.DataFrame:
-        """Per coordinate: posterior median and 90% interval, prior and posterior sd, the
-        shrinkage 1 - posterior sd / prior sd, and whether the data identify it."""
-        q = np.quantile(self.samples, [0.05, 0.5, 0.95], axis=0)
-        sd = self.samples.std(axis=0)
-        shrinkage = 1 - sd / self.prior_sd
-        return pd.DataFrame({"parameter": self.names, "median": q[1], "low_90": q[0],
-                             "high_90": q[2], "prior_sd": self.prior_sd, "posterior_sd": sd,
-                             "shrinkage": shrinkage,
-                             "identified": shrinkage >= IDENTIFIED_SHRINKAGE})
+# The sampler (calibration/posterior.py) and the posterior's members (calibration/predictive.py)
+# are modules of their own, which import this one; what the command line imports from here
+# is also importable from here, on first use.
+MOVED = {"sample_posterior": "posterior", "posterior_table": "predictive"}
 
 
-def sample_posterior(model: PatientModel, walkers: int = 32, steps: int = 400,
-                     seed: int = 0, progress=None) -> Posterior:
-    """emcee's ensemble on the model's posterior: walkers start from prior draws (their area
-    near the measured one where it is measured), the first half of the steps is burn-in."""
-    import emcee
-
-    rng = np.random.default_rng(seed)
-    ndim = len(model.names)
-    if walkers < 2 * ndim or walkers % 2:
-        raise InputError("walkers", f"an even number >= {2 * ndim} (twice the parameters)",
-                         walkers)
-    if steps < MIN_STEPS:
-        raise InputError("steps", f"an integer >= {MIN_STEPS}", steps)
-    start = model.prior_draws(walkers * 20, rng)
-    measured = {m.observable: m for m in model.patient.measurements}
-    if "valve_area_cm2" in measured:
-        m = measured["valve_area_cm2"]
-        start[:, -1] = np.clip(rng.normal(m.value, m.sd, start.shape[0]), *AREA_PRIOR)
-    # the best of 20 prior draws per walker: walkers begin where the data are not absurd
-    logp = model.log_posterior(start)
-    order = np.argsort(-np.where(np.isfinite(logp), logp, -np.inf))
-    start = start[order[:walkers]]
-    sampler = emcee.EnsembleSampler(walkers, ndim, model.log_posterior, vectorize=True)
-    sampler.random_state = np.random.RandomState(seed).get_state()
-    for _ in sampler.sample(start, iterations=steps):
-        if progress is not None:
-            progress(1)
-    acceptance = float(sampler.acceptance_fraction.mean())
-    if not acceptance >= MIN_ACCEPTANCE:
-        raise RunFailed(f"the chain did not move (acceptance {acceptance:.3f}, below "
-                        f"{MIN_ACCEPTANCE:g}): its walkers are still where they started, which "
-                        "is no posterior; measurement sds far below what the model can match, "
-                        "or measurements no member reaches, do this")
-    chain = sampler.get_chain(discard=steps // 2, flat=True)
-    with contextlib.redirect_stderr(io.StringIO()), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # a short chain is judged by Posterior.converged
-        tau = sampler.get_autocorr_time(discard=steps // 2, quiet=True)
-    tau = np.where(np.isfinite(tau), tau, steps)  # a coordinate that never moved: unknown
-    posterior = Posterior(model.names, chain, model.scale, acceptance, model.evaluations,
-                          walkers, steps, np.maximum(tau, 1.0))
-    if not posterior.converged:
-        warnings.warn(posterior.convergence_text(), PopsimWarning, stacklevel=2)
-    return posterior
-
-
-def grade_of_area(area: np.ndarray) -> np.ndarray:
-    """The grade band (popsim.cohorts.grades) each opening area falls in: at or above every
-    band "none" (no stenosis), below every band the narrowest band's grade."""
-    from popsim.cohorts.grades import GRADES
-    area = np.asarray(area, dtype=float)
-    names = np.full(area.shape, "none", dtype=object)
-    bands = {name: band for name, band in GRADES.items() if band}
-    for name, band in bands.items():
-        names[(area >= band[0]) & (area < band[1])] = name
-    narrowest = min(bands, key=lambda name: bands[name][0])
-    names[area < bands[narrowest][0]] = narrowest
-    return names.astype(str)
-
-
-def posterior_members(model: PatientModel, posterior: Posterior, n: int,
-                      seed: int = 0) -> tuple[CohortRequest, Members, dict]:
-    """n distinct posterior draws of the thinned chain (Posterior.draws; all of them where it
-    holds fewer) as a cohort's members, run to steady state: what
-    popsim.virtual_cohort.rows.chunk_table writes as a table."""
-    rng = np.random.default_rng(seed)
-    draws = posterior.draws()
-    pick = np.sort(rng.choice(len(draws), size=min(n, len(draws)), replace=False))
-    theta = draws[pick]
-    params, valid = model.parameters(theta)
-    theta, params = theta[valid], params[:, valid]
-    starts = model.starts(theta, params)
-    out = run_cohort(params, model.code, model.settings, MIN_BEATS, MAX_BEATS, STEADY_TOL,
-                     starts)
-    count = params.shape[1]
-    request = CohortRequest(n=count, grade="severe", valve=model.valve, spec=model.spec,
-                            settings=model.settings)
-    male = np.full(count, model.patient.male)
-    bmi = model.patient.weight_kg / (model.patient.height_cm / 100) ** 2
-    body = {"height_cm": np.full(count, model.patient.height_cm),
-            "weight_kg": np.full(count, model.patient.weight_kg),
-            "bmi_kg_m2": np.full(count, bmi)}
-    timing = model.spec.timing  # the law's central share: the posterior draws none
-    members = Members(params, starts, grade_of_area(theta[:, -1]), male,
-                      np.arange(count, dtype=np.int64), body,
-                      None if timing is None else np.full(count, timing.share_at_60_bpm))
-    return request, members, out
-
-
-PREDICTIVE_TAIL = 0.025  # a measurement beyond this tail of its predictive is not reproduced
-
-
-def predictive_check(model: PatientModel, members: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
-    """Posterior predictive check of each measurement: the members' value of its observable
-    plus the measurement's own error, N(0, sd); the measured value's place in that
-    distribution (its percentile), and whether it lies within its central 95%."""
-    rng = np.random.default_rng(seed)
-    ok = members[members["status"].astype(str) == "ok"]
-    rows = []
-    for m in model.patient.measurements:
-        values = OBSERVABLE_INDEX[m.observable].values(ok)
-        values = values[np.isfinite(values)]
-        predicted = values + rng.normal(0.0, m.sd, values.size) if values.size else values
-        share = float((predicted < m.value).mean()) if predicted.size else math.nan
-        low, median, high = (np.quantile(predicted, [0.05, 0.5, 0.95]) if predicted.size
-                             else (math.nan,) * 3)
-        rows.append({"observable": m.observable, "measured": m.value, "sd": m.sd,
-                     "predicted_median": median, "predicted_low_90": low,
-                     "predicted_high_90": high, "percentile": 100 * share,
-                     "reproduced": PREDICTIVE_TAIL <= share <= 1 - PREDICTIVE_TAIL})
-    return pd.DataFrame(rows)
-
-
-def posterior_table(model: PatientModel, posterior: Posterior, n: int, seed: int = 0,
-                    command: str | None = None) -> tuple[pa.Table, pd.DataFrame]:
-    """n posterior members (posterior_members) as a cohort table, with the patient, the
-    sampler's settings and diagnostics, the predictive check of each measurement and the
-    posterior summary in its metadata (popsim.posterior); and that predictive check."""
-    request, members, out = posterior_members(model, posterior, n, seed)
-    table = chunk_table(request, members, 0, members.params.shape[1], out)
-    check = predictive_check(model, table.to_pandas())
-    meta = output_metadata(request, command)
-    meta[METADATA_PREFIX + "posterior"] = json.dumps({
-        "patient": model.patient.text, "valve": model.valve, "walkers": posterior.walkers,
-        "steps": posterior.steps, "acceptance": posterior.acceptance,
-        "diagnostics": posterior.diagnostics(),
-        "predictive_check": json.loads(check.to_json(orient="records")),
-        "summary": json.loads(posterior.summary().to_json(orient="records"))})
-    return with_metadata(table, meta), check
+def __getattr__(name: str):
+    if name in MOVED:
+        import importlib
+        return getattr(importlib.import_module(f"popsim.calibration.{MOVED[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

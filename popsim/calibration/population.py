@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from popsim.calibration.observables import observed
+from popsim.calibration.observables import observable, observed
 from popsim.calibration.targets import MIN_SELECTED, TargetSet
 from popsim.calibration.weights import Weights, maximum_entropy_weights
 from popsim.io.columns import WEIGHT
@@ -186,35 +186,33 @@ def _report(table: pd.DataFrame, targets: TargetSet, usable: np.ndarray,
                      "source": t.source})
     for c in targets.correlations:
         a, b = (values[:, targets.observables.index(n)] for n in c.between)
-        r = weighted_correlation(a, b, w)
-        rows.append({"population": targets.name,
-                     "observable": f"r({c.between[0]}, {c.between[1]})", "unit": "1",
-                     "target_mean": c.r, "target_sd": np.nan,
-                     "cohort_mean": np.corrcoef(a, b)[0, 1], "cohort_sd": np.nan,
-                     "weighted_mean": r, "weighted_sd": np.nan,
-                     "mean_distance_sd": abs(r - c.r), "sd_ratio": np.nan,
-                     "matched": abs(r - c.r) <= MATCH_SHARE, "source": c.source})
+        rows.append(_number_row(targets.name, f"r({c.between[0]}, {c.between[1]})", c.r,
+                                np.corrcoef(a, b)[0, 1], weighted_correlation(a, b, w),
+                                MATCH_SHARE, c.source))
     if targets.selected_share is not None:
         screened = usable & applicable(table, targets)
         kept = rows_of[screened]
         f = targets.selected_share
         share = float(np.sum(weight[screened] * kept) / np.sum(weight[screened]))
-        rows.append({"population": targets.name, "observable": "share selected", "unit": "1",
-                     "target_mean": f, "target_sd": np.nan, "cohort_mean": kept.mean(),
-                     "cohort_sd": np.nan, "weighted_mean": share, "weighted_sd": np.nan,
-                     "mean_distance_sd": abs(share - f), "sd_ratio": np.nan,
-                     "matched": abs(share - f) <= MATCH_SHARE * 0.5,
-                     "source": f"{targets.n} of {targets.screened} screened"})
+        rows.append(_number_row(targets.name, "share selected", f, kept.mean(), share,
+                                MATCH_SHARE * 0.5, f"{targets.n} of {targets.screened} screened"))
     if targets.male_fraction is not None:
         male = (table["sex"].astype(str) == "male").to_numpy()[rows_of]
         share = float(np.sum(w * male) / np.sum(w))
-        f = targets.male_fraction
-        rows.append({"population": targets.name, "observable": "share of men", "unit": "1",
-                     "target_mean": f, "target_sd": np.nan, "cohort_mean": male.mean(),
-                     "cohort_sd": np.nan, "weighted_mean": share, "weighted_sd": np.nan,
-                     "mean_distance_sd": abs(share - f), "sd_ratio": np.nan,
-                     "matched": abs(share - f) <= MATCH_SHARE * 0.5, "source": targets.source})
+        rows.append(_number_row(targets.name, "share of men", targets.male_fraction,
+                                male.mean(), share, MATCH_SHARE * 0.5, targets.source))
     return rows
+
+
+def _number_row(population: str, name: str, target: float, cohort: float, weighted: float,
+                tolerance: float, source: str) -> dict:
+    """A report row of a number without an SD (a correlation, a share): matched where the
+    weighted cohort's is within ``tolerance`` of the target."""
+    return {"population": population, "observable": name, "unit": "1",
+            "target_mean": target, "target_sd": np.nan, "cohort_mean": cohort,
+            "cohort_sd": np.nan, "weighted_mean": weighted, "weighted_sd": np.nan,
+            "mean_distance_sd": abs(weighted - target), "sd_ratio": np.nan,
+            "matched": abs(weighted - target) <= tolerance, "source": source}
 
 
 def weighted_correlation(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> float:
@@ -243,6 +241,15 @@ def describe_fit(fit: PopulationFit) -> str:
     lines.append(f"effective sample size {fit.solution.effective_size:.0f} of {n} members "
                  f"(maximum-entropy weights, {state})")
     return "\n".join(lines)
+
+
+def figure_panels(table: pd.DataFrame, fit: PopulationFit, targets) -> list[dict]:
+    """The fit's figure (popsim.plots.figures.population_fit): per target of the first
+    targets file, its values over the usable members, with the target's mean and SD."""
+    first = targets if isinstance(targets, TargetSet) else tuple(targets)[0]
+    return [{"name": t.observable, "unit": t.unit, "mean": t.mean, "sd": t.sd,
+             "values": observable(t.observable).values(table)[fit.usable]}
+            for t in first.targets]
 
 
 def weighted_table(source: pa.Table, fit: PopulationFit, targets) -> pa.Table:

@@ -22,9 +22,9 @@ from popsim.analysis.statistics import member_weights, weighted_quantiles
 from popsim.model.tables import STATES
 from popsim.io.columns import EJECTION_SHARE_COLUMN, initial_state_column
 from popsim.model.valve_models import valve_model_code
-from popsim.virtual_cohort.members import (
-    MAX_BEATS, MIN_BEATS, STEADY_TOL, cohort_settings, conform_starts,
-)
+from popsim.model.defaults import MAX_BEATS, MIN_BEATS, STEADY_TOL
+from popsim.virtual_cohort.request import cohort_settings
+from popsim.virtual_cohort.starts import conform_starts
 
 PREDICTED = ("mean_gradient_mmhg", "peak_velocity_m_s", "stroke_volume_ml",
              "systolic_pressure_mmhg", "cardiac_output_l_min")

@@ -19,18 +19,20 @@ import math
 import os
 import time
 from collections import deque
-from contextlib import contextmanager, suppress
+from contextlib import closing, contextmanager, suppress
 from pathlib import Path
 from typing import Iterator
 from urllib.parse import urlsplit
 
 from popsim._version import __version__
-from popsim.virtual_cohort.members import CohortRequest, Members, start_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.starts import start_members
 from popsim.progress import Progress
 from popsim.cluster.dataset import DatasetStore, check_replaceable
 from popsim.errors import InputError
 from popsim.model.defaults import SCHEDULERS
 from popsim.virtual_cohort.rows import output_metadata
+from popsim.virtual_cohort.run import RunPlan
 
 ADDRESS_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
 CONNECT_TIMEOUT = "5s"       # a scheduler answers in milliseconds; a wrong address fails fast
@@ -133,12 +135,12 @@ def describe_cluster(client) -> str:
         f"{client.scheduler.address}"
 
 
-def partition_key_prefix(request: CohortRequest) -> str:
-    """Task keys are this and the partition's index: the same partition of the same request
-    is the same task (a rescheduled task stays itself), and two requests on one cluster never
-    share a key."""
-    digest = hashlib.sha256(json.dumps(request.fingerprint(), sort_keys=True).encode())
-    return f"popsim-partition-{digest.hexdigest()[:16]}"
+def task_key_prefix(fingerprint: dict, what: str = "partition") -> str:
+    """Task keys are this and the task's index: the same piece of the same request is the
+    same task (a rescheduled task stays itself), and two requests on one cluster never share
+    a key."""
+    digest = hashlib.sha256(json.dumps(fingerprint, sort_keys=True).encode())
+    return f"popsim-{what}-{digest.hexdigest()[:16]}"
 
 
 @contextmanager
@@ -168,9 +170,9 @@ def _unregister(client) -> None:
 
 
 def prepare_dask_run(request: CohortRequest, out: Path, resume: bool,
-                     overwrite: bool = False) -> Members:
-    """popsim.virtual_cohort.run.prepare_run for a dataset directory: every refusal before a
-    cluster is started or contacted, and before anything is created."""
+                     overwrite: bool = False) -> RunPlan:
+    """popsim.virtual_cohort.run.prepare_run for a dataset directory: every refusal once,
+    before a cluster is started or contacted, and before anything is created."""
     from popsim.io.guard import RUN_SIBLINGS, check_output_path, check_parquet_target
     from popsim.virtual_cohort.run import prepare_run
     out = Path(out)
@@ -183,25 +185,28 @@ def prepare_dask_run(request: CohortRequest, out: Path, resume: bool,
     return prepare_run(request, out, resume, DatasetStore)
 
 
+def run_plan_on_dask(plan: RunPlan, client, progress: Progress | None = None,
+                     command: str | None = None, threads: int | None = None) -> Path:
+    """Run a prepared plan (prepare_dask_run) on the cluster of ``client`` into its dataset
+    directory. Partitions saved by an interrupted run are kept and, for a resumed plan, not
+    computed again. Returns the directory."""
+    from popsim.io.guard import OutputLock
+    request = plan.request
+    # the workers warmed before anything is written: a cluster that cannot run leaves no trace
+    with _warm_workers(client), OutputLock(plan.out, command):
+        store = DatasetStore(plan.out, request.fingerprint(), plan.resume, keep=plan.keep_parts)
+        start_members(request, plan.members, progress)
+        _run_partitions(request, plan.members, store, client, progress, command, threads)
+    return plan.out
+
+
 def run_on_dask(request: CohortRequest, out: Path, client, resume: bool = False,
                 progress: Progress | None = None, command: str | None = None,
-                threads: int | None = None, members: Members | None = None,
-                overwrite: bool = False) -> Path:
-    """Run ``request`` on the cluster of ``client`` into the dataset directory ``out``.
-
-    Partitions saved by an interrupted run are kept and, with ``resume=True``, not computed
-    again. ``members``: those prepare_dask_run returned, if it was called first. Returns
-    ``out``."""
-    from popsim.io.guard import OutputLock
-    out = Path(out)
-    if members is None:
-        members = prepare_dask_run(request, out, resume, overwrite)
-    # the workers warmed before anything is written: a cluster that cannot run leaves no trace
-    with _warm_workers(client), OutputLock(out, command):
-        store = DatasetStore(out, request.fingerprint(), resume)
-        start_members(request, members, progress)
-        _run_partitions(request, members, store, client, progress, command, threads)
-    return out
+                threads: int | None = None, overwrite: bool = False) -> Path:
+    """prepare_dask_run, then run_plan_on_dask: ``request`` run on the cluster of ``client``
+    into the dataset directory ``out``. Returns ``out``."""
+    return run_plan_on_dask(prepare_dask_run(request, out, resume, overwrite), client,
+                            progress, command, threads)
 
 
 def _run_partitions(request: CohortRequest, members, store: DatasetStore, client,
@@ -213,41 +218,76 @@ def _run_partitions(request: CohortRequest, members, store: DatasetStore, client
     done = store.done(bounds)
     metadata = output_metadata(request, command)
     progress = progress or Progress(request.size, quiet=True)
-    waiting = deque(i for i in range(len(bounds)) if i not in done)
     progress.begin(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in done))
-
     code = code_identity()
-    key_prefix = partition_key_prefix(request)
-    submitted = {}  # index -> future, until its partition is saved
+    key_prefix = task_key_prefix(request.fingerprint())
 
     def submit(index: int):
         lo, hi = bounds[index]
         part = Partition(index, lo, hi, request, slice_members(members, lo, hi), metadata,
                          code, threads)
-        submitted[index] = client.submit(run_partition, part, retries=0, pure=False,
-                                         key=f"{key_prefix}-{index:06d}")
-        return submitted[index]
+        return client.submit(run_partition, part, retries=0, pure=False,
+                             key=f"{key_prefix}-{index:06d}")
 
-    # with_results: the rows are fetched from the workers in the background while the loop
-    # saves the previous partition
-    running = import_distributed().as_completed(loop=client.loop, with_results=True)
-    workers = _WorkerCount(client)
-    try:
-        _top_up(workers, running, waiting, submit)
-        for future, (index, data) in running:
+    pending = [i for i in range(len(bounds)) if i not in done]
+    with closing(completed_tasks(client, pending, submit)) as completed:
+        for index, (_, data) in completed:
             lo, hi = bounds[index]
             store.save_bytes(index, data, hi - lo)
-            del submitted[index]
-            future.release()  # the scheduler forgets the rows once they are saved
             progress.update(hi - lo)
-            _top_up(workers, running, waiting, submit)
-    except BaseException:
-        # Ctrl-C or a failed partition: stop the cluster's work on this run; what is saved
-        # stays for --resume.
-        client.cancel(list(submitted.values()))
-        raise
     progress.update(0, final=True)
     store.finish(len(bounds), metadata)
+
+
+def completed_tasks(client, indices, submit) -> Iterator[tuple[int, object]]:
+    """(index, result) of the task ``submit(index)`` returns for each of ``indices``, as each
+    completes. About IN_FLIGHT_PER_WORKER tasks a worker are submitted at a time (the
+    scheduler and the client hold only those, a worker that joins gets work, the tail stays
+    short); a result is released once the caller is done with it. On an error or Ctrl-C the
+    remaining tasks are cancelled: what the caller saved stays for a resume (a caller holds
+    the generator in contextlib.closing, so that its error closes it at once)."""
+    # with_results: the results are fetched from the workers in the background while the
+    # caller saves the previous one
+    running = import_distributed().as_completed(loop=client.loop, with_results=True)
+    waiting = deque(indices)
+    submitted = {}  # future key -> (index, future), until the caller is done with its result
+    workers = _WorkerCount(client)
+
+    def launch(index: int):
+        future = submit(index)
+        submitted[future.key] = index, future
+        return future
+
+    try:
+        _top_up(workers, running, waiting, launch)
+        for future, result in running:
+            index, _ = submitted[future.key]
+            yield index, result
+            del submitted[future.key]
+            future.release()  # the scheduler forgets the result once it is saved
+            _top_up(workers, running, waiting, launch)
+    except BaseException:
+        client.cancel([future for _, future in submitted.values()])
+        raise
+
+
+def run_kernels_on_dask(client, request: CohortRequest, tasks: dict, key_prefix: str,
+                        threads: int | None = None) -> Iterator[tuple[int, dict]]:
+    """(index, kernel result) of each task {index: (params, starts)} of ``request``'s valve
+    model and solver settings, run on the cluster of ``client`` (popsim.cluster.worker
+    run_kernel_task), as each completes; the workers warmed first."""
+    from popsim.cluster.worker import KernelTask, code_identity, run_kernel_task
+    code = code_identity()
+
+    def submit(index: int):
+        params, starts = tasks[index]
+        return client.submit(run_kernel_task, KernelTask(index, params, starts, request, code,
+                                                         threads),
+                             retries=0, pure=False, key=f"{key_prefix}-{index:06d}")
+
+    with _warm_workers(client), closing(completed_tasks(client, list(tasks), submit)) as done:
+        for index, (_, result) in done:
+            yield index, result
 
 
 class _WorkerCount:

@@ -27,7 +27,10 @@ from distributed import WorkerPlugin, get_worker
 
 from popsim._version import __version__
 from popsim.io.files import encoded_metadata
-from popsim.virtual_cohort.members import CohortRequest, Members, run_chunk
+from popsim.solver import run_cohort
+from popsim.virtual_cohort.batches import run_chunk
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import Members
 from popsim.virtual_cohort.rows import chunk_table
 
 # The kernel runs its own prange threads: two tasks of one worker calling it at once would
@@ -92,12 +95,16 @@ def code_identity() -> str:
         f"{numba.__version__}, numpy {np.__version__}, pyarrow {pa.__version__}"
 
 
+def _check_code(code: str) -> None:
+    if code != code_identity():
+        raise RuntimeError(f"this worker runs {code_identity()}, the client {code}: "
+                           "install the same popsim and libraries on every worker")
+
+
 def run_partition(part: Partition) -> tuple[int, bytes]:
     """Integrate one partition; returns (index, its rows as Parquet bytes)."""
     global _PARTITIONS_RUN
-    if part.code != code_identity():
-        raise RuntimeError(f"this worker runs {code_identity()}, the client {part.code}: "
-                           "install the same popsim and libraries on every worker")
+    _check_code(part.code)
     with _KERNEL_LOCK:
         numba.set_num_threads(_numba_threads(part.threads))  # thread-local in Numba
         result = run_chunk(part.request, part.members, 0, part.rows)
@@ -109,10 +116,37 @@ def run_partition(part: Partition) -> tuple[int, bytes]:
     return part.index, sink.getvalue().to_pybytes()
 
 
+@dataclass(frozen=True)
+class KernelTask:
+    """Members run to steady state on a worker, their rows built by the client (a trial's
+    chunk): parameters [parameter, member] and starts [member, state], with the valve model,
+    solver settings and steady criterion of ``request``."""
+    index: int
+    params: np.ndarray
+    starts: np.ndarray
+    request: CohortRequest
+    code: str                      # code_identity() of the client
+    threads: int | None = None
+
+
+def run_kernel_task(task: KernelTask) -> tuple[int, dict]:
+    """Integrate a task's members; returns (index, the kernel's result arrays)."""
+    global _PARTITIONS_RUN
+    _check_code(task.code)
+    request = task.request
+    with _KERNEL_LOCK:
+        numba.set_num_threads(_numba_threads(task.threads))
+        result = run_cohort(task.params, request.valve_code, request.settings,
+                            request.min_beats, request.max_beats, request.steady_tol,
+                            task.starts)
+        _PARTITIONS_RUN += 1
+    return task.index, result
+
+
 def warm_kernels() -> None:
     """Load (from Numba's on-disk cache) or compile the cohort kernel: one member, two beats
     of M1, with the argument types of every real call, so one compile serves every request."""
-    from popsim.solver import SolverSettings, run_cohort
+    from popsim.solver import SolverSettings
     from popsim.model.cases import VALVE_MODELS
     from popsim.model.parameters import default_vector
 

@@ -51,14 +51,16 @@ class ChunkStore:
     layout = "file"
     stem = "chunk"  # the saved pieces are STEM-000000.parquet, ... (numbered_name)
 
-    def __init__(self, out: Path, fingerprint: dict, resume: bool):
+    def __init__(self, out: Path, fingerprint: dict, resume: bool, keep: bool | None = None):
         """Take over ``OUT.parts/`` (the caller holds OUT's lock): keep it for a resume of
         the run whose ``fingerprint`` (everything that decides the rows) is recorded there,
-        start it afresh where nothing of value is in it."""
+        start it afresh where nothing of value is in it. ``keep``: what ``check`` said when
+        the run was prepared (None: ask it now)."""
         self.out = Path(out)
         self.dir = parts_directory(self.out)
         self.fingerprint = self.fingerprint_of(fingerprint)
-        keep = self.check(self.out, fingerprint, resume)
+        if keep is None:
+            keep = self.check(self.out, fingerprint, resume)
         if self.dir.exists() and not keep:
             shutil.rmtree(self.dir)
         self.dir.mkdir(parents=True, exist_ok=True)

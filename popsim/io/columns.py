@@ -18,7 +18,7 @@ from popsim.cohorts.timing import EJECTION_SHARE
 from popsim.model.body import BODY_SIZE_TABLE
 from popsim.cohorts.grades import GRADE_SOURCE, GRADES
 from popsim.model.clinical import (
-    ECHO_COLUMNS, PPM_LEVELS, PPM_SOURCE, PROSTHESIS_KINDS, TRIAL_PAIRED,
+    ECHO_CATEGORIES, ECHO_COLUMNS, PPM_LEVELS, PPM_SOURCE, PROSTHESIS_KINDS, TRIAL_PAIRED,
 )
 from popsim.model.parameters import PARAMETER_TABLE
 from popsim.model.tables import COUNTERS, STATES, STATUSES, SUMMARIES
@@ -56,6 +56,9 @@ STATUS_CATEGORIES = tuple(dict.fromkeys(status.outcome for status in STATUSES))
 SEX_CATEGORIES = ("female", "male")
 VALVE_CATEGORIES = tuple(model.name for model in VALVE_MODEL_TABLE)
 GRADE_CATEGORIES = tuple(GRADES)  # clinical order: none < mild < ... < critical
+assert all(tuple(g for g in GRADE_CATEGORIES if g in levels) == levels
+           for name, levels in ECHO_CATEGORIES.items() if name.startswith("grade_by_")), \
+    "the echo grades in another order than the cohort's"
 EJECTION_TIME_REGRESSION = "ejection_time_regression_s"
 EJECTION_SHARE_COLUMN = EJECTION_SHARE.name
 
@@ -67,6 +70,7 @@ class Column:
     meaning: str
     kind: str        # a key of KINDS
     categories: tuple[str, ...] | None = None  # an ordered categorical column's values
+    nullable: bool = False  # a categorical column a row may have no value of (NaN in pandas)
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -84,8 +88,9 @@ IDENTITY: tuple[Column, ...] = (
            "patient at every area of a sweep has the same patient_id; elsewhere = member_id",
            "identity"),
     Column("grade", "", "the member's group: a stenosis grade by aortic opening area ("
-           + GRADE_SOURCE + "), 'case N' for the paper's case N, 'area A' for a sweep's "
-           "opening area A cm2; ordered from healthy to critical, or in the sweep's order",
+           + GRADE_SOURCE + "), or 'case N' for the paper's case N; in a sweep the grade of "
+           "the area the member runs at (area_cm2 holds the area); ordered from healthy to "
+           "critical",
            "identity", GRADE_CATEGORIES),
     Column("valve_model", "", "the valve model: " + "; ".join(
         f"{m.name}, {m.description}" for m in VALVE_MODEL_TABLE), "identity", VALVE_CATEGORIES),
@@ -122,7 +127,8 @@ def cohort_columns() -> tuple[Column, ...]:
           for s in STATES),
         *(Column(s.name, s.unit, s.meaning, "beat summary") for s in SUMMARIES),
         *(Column(c.name, c.unit, c.meaning, "solver counter") for c in COUNTERS),
-        *(Column(name, unit, meaning, "clinical measure")
+        *(Column(name, unit, meaning, "clinical measure", ECHO_CATEGORIES.get(name),
+                 nullable=name in ECHO_CATEGORIES)
           for name, (unit, meaning) in ECHO_COLUMNS.items()),
         Column(EJECTION_TIME_REGRESSION, "s", "ejection time that the timing law's regression "
                "(the definition's [timing], else the default definition's: Weissler 1968, "
@@ -165,9 +171,10 @@ TRIAL_COLUMNS = (
     Column("eoa_index_predicted_cm2_m2", "cm2/m2", "eoa_reference_cm2 / bsa_m2: the indexed "
            "area as predicted from the size's reference value", "trial"),
     Column("ppm", "", "patient-prosthesis mismatch of eoa_index_cm2_m2 and bmi_kg_m2, "
-           + PPM_SOURCE + "; empty where the member is not sized", "trial", PPM_LEVELS),
+           + PPM_SOURCE + "; empty where the member is not sized", "trial", PPM_LEVELS,
+           nullable=True),
     Column("ppm_predicted", "", "the same of eoa_index_predicted_cm2_m2 (the predicted "
-           "convention)", "trial", PPM_LEVELS),
+           "convention)", "trial", PPM_LEVELS, nullable=True),
 )
 TRIAL_PAIRED_COLUMNS = (
     Column("doppler_velocity_index", "1", "after the implant: "
@@ -196,9 +203,13 @@ def column_units() -> dict[str, str]:
     return {column.name: column.unit for column in cohort_columns()}
 
 
-def categorical_columns() -> dict[str, tuple[str, ...]]:
-    """Column name -> the categories, in order, of every categorical column."""
-    return {c.name: c.categories for c in cohort_columns() if c.categories is not None}
+def categorical_columns(nullable: bool = False) -> dict[str, tuple[str, ...]]:
+    """Column name -> the categories, in order, of every categorical column whose every row
+    has one of them (the Parquet writer stores these as ordered dictionaries); with
+    ``nullable`` also of those a row may have none of (the clinical grades and classes,
+    popsim.model.clinical.ECHO_CATEGORIES: empty text as computed, NaN in pandas)."""
+    return {c.name: c.categories for c in cohort_columns()
+            if c.categories is not None and (nullable or not c.nullable)}
 
 
 def column_dictionary() -> str:
@@ -208,8 +219,10 @@ def column_dictionary() -> str:
              "(`python -m popsim.io.columns > docs/columns.md`); a test checks that this file is "
              "current. Each Parquet field also carries its unit and meaning as field metadata "
              "(`unit`, `meaning`); `popsim.read` returns them in `frame.attrs[\"units\"]`. "
-             "Categorical columns are ordered dictionaries (pandas reads them as ordered "
-             "categories).", ""]
+             "Categorical columns: `popsim.read` returns each as an ordered pandas categorical "
+             "with the categories listed here, in that order (NaN where a row has none); the "
+             "file stores it as an ordered dictionary (which `pandas.read_parquet` reads as "
+             "one too) or as text.", ""]
     for kind, about in KINDS.items():
         rows = [c for c in (*cohort_columns(), *CALIBRATION_COLUMNS, *TRIAL_COLUMNS,
                             *TRIAL_PAIRED_COLUMNS) if c.kind == kind]
@@ -219,7 +232,7 @@ def column_dictionary() -> str:
             meaning = c.meaning.replace("|", "/")
             if c.categories:
                 meaning = meaning.rstrip(".") + ". Categories, in order: " + ", ".join(
-                    c.categories) + "."
+                    c.categories) + ("; NaN where the row has none." if c.nullable else ".")
             lines.append(f"| `{c.name}` | {c.unit or '-'} | {meaning} |")
         lines.append("")
     return "\n".join(lines)

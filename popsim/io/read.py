@@ -12,7 +12,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from popsim.io.columns import categorical_columns, column_units
-from popsim.errors import InputError, PopsimWarning
+from popsim.errors import InputError, PopsimWarning, MissingInput
 from popsim.io.files import METADATA_PREFIX, PARTS_PATTERN, load_json
 from popsim.io.guard import arrow_path, check_arrow_name, check_name_lengths
 
@@ -31,7 +31,7 @@ def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
     for a missing or unreadable one."""
     path = check_name_lengths(check_arrow_name(results_path(path, field), field), field)
     if not path.exists():
-        raise InputError(field, "an existing popsim results file", str(path))
+        raise MissingInput(field, "an existing popsim results file", str(path))
     try:
         if path.is_dir():
             parts = sorted(path.glob(PARTS_PATTERN))
@@ -92,9 +92,31 @@ def field_units(table: pa.Table) -> dict[str, str]:
     return units
 
 
+def restore_categories(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with each categorical column of popsim's tables (popsim.io.columns) that it
+    holds as text an ordered categorical of the declared categories, in place. A column that
+    may have no value (the clinical grades and classes) has NaN where its text is empty; a
+    column with a value outside its categories stays as it is (the grade column of the paper's
+    cases or a sweep's areas: its values in the order they come)."""
+    every_row = categorical_columns()
+    for name, categories in categorical_columns(nullable=True).items():
+        if name not in frame or isinstance(frame[name].dtype, pd.CategoricalDtype):
+            continue
+        text = frame[name].astype(str)
+        empty = (text == "") | frame[name].isna() if name not in every_row else \
+            pd.Series(False, index=frame.index)
+        values = text.where(~empty)
+        if name == "grade" and not values.isin(categories).all():  # cases, sweep areas
+            categories = tuple(dict.fromkeys(values))
+        if (values.isin(categories) | empty).all():
+            frame[name] = pd.Categorical(values, categories=categories, ordered=True)
+    return frame
+
+
 def read(path: str | Path, field: str = "RESULTS") -> pd.DataFrame:
-    """A popsim table as a DataFrame: grade, status, sex and valve_model as ordered
-    categories (also in files written before they were stored so), ``frame.attrs["units"]``
+    """A popsim table as a DataFrame: grade, status, sex, valve_model, the guideline grades
+    grade_by_* and flow_gradient_class as ordered categories (also in files that store them
+    as text; NaN where a member has no grade or class), ``frame.attrs["units"]``
     (column -> unit) and ``frame.attrs["popsim"]`` (seed, request, provenance, ...). A CSV
     file (popsim export, analyze, sensitivity) reads too, its units from popsim's tables."""
     if results_path(path, field).suffix.lower() == ".csv" and Path(path).is_file():
@@ -106,15 +128,7 @@ def read(path: str | Path, field: str = "RESULTS") -> pd.DataFrame:
                              str(path)) from None
     else:
         table = read_table(path, field)
-    frame = table.to_pandas()
-    for name, categories in categorical_columns().items():
-        if name not in frame or isinstance(frame[name].dtype, pd.CategoricalDtype):
-            continue
-        values = frame[name].astype(str)
-        if name == "grade" and not values.isin(categories).all():  # cases, sweep areas
-            categories = tuple(dict.fromkeys(values))
-        if values.isin(categories).all():
-            frame[name] = pd.Categorical(values, categories=categories, ordered=True)
+    frame = restore_categories(table.to_pandas())
     frame.attrs["units"] = field_units(table)
     frame.attrs["popsim"] = metadata(table)
     return frame

@@ -128,16 +128,16 @@ def set_aortic_opening(vector: np.ndarray, area_cm2: float) -> None:
 
 def patient_vector(case: int = 1, area_cm2: float | None = None,
                    parameter_set: str = "default",
-                   overrides: dict[str, float] | None = None) -> np.ndarray:
+                   sets: dict[str, float] | None = None) -> np.ndarray:
     """Parameter vector of the paper's patient under stenosis case ``case`` (Table cases), or
-    with the aortic valve opened to ``area_cm2`` instead; ``overrides`` set single parameters."""
+    with the aortic valve opened to ``area_cm2`` instead; ``sets`` fix single parameters."""
     vector = default_vector(parameter_set)
     set_case_opening(vector, case)
-    for name, value in (overrides or {}).items():
+    for name, value in (sets or {}).items():
         if name not in PARAMETERS:
             raise unknown_parameter(name)
         if name in OPENING_PARAMETERS:
-            raise InputError("set", "a parameter other than " + " and ".join(
+            raise InputError("sets", "a parameter other than " + " and ".join(
                 OPENING_PARAMETERS) + ": the aortic opening comes from --case or --area", name)
         vector[PARAMETER_INDEX[name]] = float(value)
     if area_cm2 is not None:

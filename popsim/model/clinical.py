@@ -36,6 +36,28 @@ ECHO_COLUMNS = {
                             "other valves and where a measure it needs is missing"),
 }
 
+# The categories of the clinical columns that hold them, in order, declared once (the
+# columns' table, popsim.read and popsim.patient.echo take them from here). A guideline grade:
+# below the moderate threshold counts as mild (mild or none: the guidelines' tables start at
+# mild), in the order of the cohort's grades (none < mild < moderate < severe < critical).
+ECHO_GRADE_LEVELS = ("mild", "moderate", "severe")
+# The flow-gradient classes of severe aortic stenosis in the order of the ACC/AHA 2020 stages
+# (Table 13: D1 high-gradient, D2 classical low-flow low-gradient with reduced LVEF, D3
+# paradoxical low-flow low-gradient with preserved LVEF), then the ESC/EACTS 2021 normal-flow
+# low-gradient (section 5.1.1), which has no stage of its own
+FLOW_GRADIENT_CLASSES = ("high-gradient", "classical low-flow low-gradient",
+                         "paradoxical low-flow low-gradient", "normal-flow low-gradient")
+# column -> its categories. A member may have none: a grade where its measure is NaN (a failed
+# member), a class for a valve not severe by area or where a measure it needs is NaN (empty
+# text in a table as computed, NaN in the categorical pandas reads)
+ECHO_CATEGORIES = {
+    "grade_by_area": ECHO_GRADE_LEVELS,
+    "grade_by_mean_gradient": ECHO_GRADE_LEVELS,
+    "grade_by_peak_velocity": ECHO_GRADE_LEVELS,
+    "flow_gradient_class": FLOW_GRADIENT_CLASSES,
+}
+assert set(ECHO_CATEGORIES) <= set(ECHO_COLUMNS), "categories of an undeclared column"
+
 # Patient-prosthesis mismatch after valve replacement, VARC-3 (Genereux et al., Eur Heart J
 # 2021;42:1825-1857, as the Bern TAVR registry paper quotes it, PMC10654767): indexed
 # effective orifice area thresholds [cm2/m2], the lower ones from a body-mass index of 30 kg/m2

@@ -2,7 +2,7 @@
 one place: the nominal values, then the drawn or given columns, then --set, then the activation
 timing law, then the aortic opening (popsim.model.cases), then the checks.
 
-Cohorts (popsim.virtual_cohort.members), the Sobol analysis, the patient posterior and what-if
+Cohorts (popsim.virtual_cohort.sampling), the Sobol analysis, the patient posterior and what-if
 all build their members here. Base layer: numpy only; the timing law is any object with
 ActivationTiming's ``fractions`` (popsim.cohorts.timing)."""
 

@@ -137,7 +137,7 @@ PARAMETER_INDEX: dict[str, int] = {name: i for i, name in enumerate(PARAMETER_NA
 PARAMETERS: dict[str, Parameter] = {p.name: p for p in PARAMETER_TABLE}
 
 
-def unknown_parameter(name: str, field: str = "set") -> InputError:
+def unknown_parameter(name: str, field: str = "sets") -> InputError:
     """The refusal of a --set NAME that is no parameter, with the nearest one and its unit."""
     hint = did_you_mean(name, PARAMETERS, lambda near: f" (in {PARAMETERS[near].unit})"
                         if PARAMETERS[near].unit not in ("", "-") else "")
@@ -181,7 +181,7 @@ RELATIONS: tuple[Relation, ...] = (
 def default_vector(parameter_set: str = "default") -> np.ndarray:
     """The parameter vector of the nominal patient, optionally under a named set."""
     if parameter_set not in PARAMETER_SETS:
-        raise InputError("parameter-set", " | ".join(PARAMETER_SETS), parameter_set)
+        raise InputError("parameter_set", " | ".join(PARAMETER_SETS), parameter_set)
     vector = np.array([p.value for p in PARAMETER_TABLE])
     for name, value in PARAMETER_SETS[parameter_set].items():
         vector[PARAMETER_INDEX[name]] = value

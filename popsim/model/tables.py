@@ -147,6 +147,35 @@ SUMMARY_NAMES = _names(SUMMARIES)
 SUMMARY_UNITS = {row.name: row.unit for row in SUMMARIES}
 SUMMARY_DEFINITIONS = {row.name: row.meaning for row in SUMMARIES}
 
+# ---------------------------------------------------------------- a recorded beat
+# The columns of a recorded beat (popsim.simulate(..., waveform=True)), in its order: the time,
+# the states, the right-hand-side outputs but the integrator's forward_* quadratures, per valve
+# what the observers compute at each point (kernels/waveform_observables.py, in its order) and
+# the hold flag of its leaflets. Angles in degrees (as the parameters give them), not the
+# integrator's radians.
+RADIANS, DEGREES = "rad", "deg"
+OBSERVED_PER_VALVE: tuple[Quantity, ...] = (
+    Quantity("k_contraction", "1", "contraction loss coefficient K_c (nozzle law only, else "
+             "NaN)"),
+    Quantity("k_friction", "1", "friction loss coefficient K_f (nozzle law only, else NaN)"),
+    Quantity("k_expansion", "1", "sudden-expansion loss coefficient K_se (nozzle law only, "
+             "else NaN)"),
+    Quantity("friction_factor", "1", "friction factor f (nozzle law only, else NaN)"),
+    Quantity("velocity", "m/s", "vena-contracta velocity Q / (A_base A_r) (NaN where A_r is 0)"),
+)
+WAVEFORM: tuple[Quantity, ...] = (
+    Quantity("time_s", "s", "time in the beat"),
+    *(Quantity(row.name, DEGREES, row.meaning) if row.unit == RADIANS else row
+      for row in STATES),
+    *(row for row in RHS_OUTPUTS if not row.name.startswith("forward_")),
+    *(Quantity(f"{row.name}_{v}", row.unit, f"{row.meaning}, {VALVE_TITLES[v]} valve")
+      for v in VALVES for row in OBSERVED_PER_VALVE),
+    *(Quantity(f"held_{v}", "1 open, -1 closed, 0 free", "leaflets held at a stop, "
+               f"{VALVE_TITLES[v]} valve") for v in VALVES),
+)
+WAVEFORM_NAMES = _names(WAVEFORM)
+WAVEFORM_UNITS = {row.name: row.unit for row in WAVEFORM}
+
 # ---------------------------------------------------------------- counters
 COUNTERS: tuple[Quantity, ...] = (
     Quantity("steps", "1", "accepted integration steps over all beats run (event landings "

@@ -15,10 +15,10 @@ import pandas as pd
 from popsim.kernels.summary import BERNOULLI_FACTOR
 from popsim.model.body import body_surface_area
 from popsim.model.cases import base_area_cm2
-from popsim.model.clinical import ECHO_COLUMNS
+from popsim.model.clinical import ECHO_COLUMNS, ECHO_GRADE_LEVELS, FLOW_GRADIENT_CLASSES
 
 GORLIN_CONSTANT = 44.3           # Gorlin: area = Q / (44.3 sqrt(MG)), Q mL/s, MG mmHg, cm^2
-LEVELS = ("mild", "moderate", "severe")
+LEVELS = ECHO_GRADE_LEVELS       # mild, moderate, severe (popsim.model.clinical)
 # measure -> (moderate threshold, severe threshold, larger is worse)
 THRESHOLDS = {
     "area": (1.5, 1.0, False),           # cm^2: moderate 1.0-1.5, severe < 1.0
@@ -32,8 +32,8 @@ HIGH_MEAN_GRADIENT_MMHG = 40.0  # high gradient: MG >= 40 mmHg ...
 HIGH_PEAK_VELOCITY_M_S = 4.0    # ... or v_max >= 4.0 m/s
 REDUCED_EJECTION_FRACTION = 0.50  # LVEF < 50%: classical low-flow low-gradient
 LOW_FLOW_SVI_ML_M2 = 35.0       # low flow: SVi <= 35 mL/m2 (ESC/EACTS 2021)
-FLOW_GRADIENT_CLASSES = ("high-gradient", "classical low-flow low-gradient",
-                         "paradoxical low-flow low-gradient", "normal-flow low-gradient")
+# FLOW_GRADIENT_CLASSES (popsim.model.clinical): high-gradient, classical, paradoxical and
+# normal-flow low-gradient, in that order
 
 
 def grade_of(values: np.ndarray, measure: str) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -11,29 +12,57 @@ import pandas as pd
 import pyarrow as pa
 
 from popsim.kernels import layout
-from popsim.kernels.observe import N_PER_VALVE, observe_rows
+from popsim.kernels.waveform_observables import N_PER_VALVE, observe_rows
 from popsim.solver import (
     SolverSettings, check_beats, run_cohort, run_member_with_waveform, status_detail,
     status_name,
 )
-from popsim.model.defaults import COHORT_ATOL, COHORT_RTOL, MIN_BEATS, STEADY_TOL
+from popsim.model.defaults import (
+    COHORT_ATOL, COHORT_RTOL, DEFAULT_VALVE, METHOD_NAMES, MIN_BEATS, PAPER_ATOL, PAPER_RTOL,
+    STEADY_TOL,
+)
 from popsim.patient.echo import member_echo
 from popsim.errors import InputError
 from popsim.io.files import popsim_metadata, with_metadata, write_table_atomically
 from popsim.model.cases import patient_vector, valve_model_code
+from popsim.model.clinical import ECHO_COLUMNS
 from popsim.model.parameters import PARAMETER_INDEX, parameter_vector
-from popsim.model.tables import COUNTER_NAMES, RHS_OUTPUT_NAMES, SUMMARY_NAMES, VALVES
+from popsim.model.tables import (
+    COUNTER_NAMES, OBSERVED_PER_VALVE, RADIANS, RHS_OUTPUT_NAMES, STATES, SUMMARY_NAMES,
+    SUMMARY_UNITS, VALVES, WAVEFORM_NAMES, WAVEFORM_UNITS,
+)
 
-PAPER_RTOL = 1e-4         # the paper's protocol: its tolerances and 10 beats from its start
-PAPER_ATOL = 1e-6
 STEADY_MAX_BEATS = 100    # one patient is cheap: room for the paper's start to settle
+STATE_UNITS = {row.name: row.unit for row in STATES}
+ECHO_UNITS = {name: unit for name, (unit, _) in ECHO_COLUMNS.items()}
+
+
+def with_units(values: pd.Series | pd.DataFrame, units: Mapping[str, str]):
+    """``values`` with ``attrs["units"]`` (name -> unit, of its index or its columns), as
+    popsim.read gives a cohort table's."""
+    names = values.columns if isinstance(values, pd.DataFrame) else values.index
+    values.attrs["units"] = {name: units.get(name, "") for name in names}
+    return values
+
+
+def summary_series(values) -> pd.Series:
+    """A beat summary (one value per SUMMARY_NAMES in order, or a mapping or Series of them by
+    name) as a Series, its units in ``attrs["units"]``."""
+    if isinstance(values, (Mapping, pd.Series)):
+        values = [values[name] for name in SUMMARY_NAMES]
+    return with_units(pd.Series(np.asarray(values, dtype=float), index=list(SUMMARY_NAMES)),
+                      SUMMARY_UNITS)
 
 
 @dataclass
 class SimulationResult:
+    """One simulated patient: ``summary`` (the last beat) and ``previous`` (the beat before)
+    as Series by summary name, ``echo`` the clinical columns a cohort row holds, each with
+    its units in ``attrs["units"]``; ``waveform`` the recorded last beat (a DataFrame, units
+    in ``attrs["units"]``)."""
     valve: str
-    summary: dict[str, float]          # the last beat
-    previous: dict[str, float]         # the beat before it
+    summary: pd.Series                 # the last beat (values or a mapping given: a Series)
+    previous: pd.Series                # the beat before it
     counters: dict[str, int]
     status: str
     status_detail: str
@@ -45,6 +74,10 @@ class SimulationResult:
     beats_asked: int = 0               # the beats asked for (more than ``beats`` if it failed)
     steady_tol: float = 0.0            # the run's steady tolerance; 0: a fixed number of beats
 
+    def __post_init__(self):
+        self.summary = summary_series(self.summary)
+        self.previous = summary_series(self.previous)
+
     @property
     def at_steady_state(self) -> bool:
         """The last two beats' summaries differ by less than the cohort's steady tolerance."""
@@ -52,11 +85,13 @@ class SimulationResult:
                                                                    STEADY_TOL)
 
     @cached_property
-    def echo(self) -> dict:
-        """The echo columns of a cohort row (popsim.patient.echo.ECHO_COLUMNS) for this simulation;
-        the indexed ones are NaN without a body size."""
-        return member_echo(self.summary, float(self.parameters[PARAMETER_INDEX["d_sinus_ao"]]),
-                           self.body)
+    def echo(self) -> pd.Series:
+        """The echo columns of a cohort row (popsim.model.clinical.ECHO_COLUMNS) for this
+        simulation, as a Series of their Python values (a grade or class empty where there is
+        none), units in ``attrs["units"]``; the indexed ones are NaN without a body size."""
+        values = member_echo(self.summary.to_dict(),
+                             float(self.parameters[PARAMETER_INDEX["d_sinus_ao"]]), self.body)
+        return with_units(pd.Series(values, dtype=object), ECHO_UNITS)
 
     @classmethod
     def from_run(cls, out: dict, valve: str, vector: np.ndarray, code: int, beats_asked: int,
@@ -66,8 +101,8 @@ class SimulationResult:
         beat as a table if ``waveform`` (the run recorded it)."""
         return cls(
             valve=valve.upper(),
-            summary=dict(zip(SUMMARY_NAMES, map(float, out["summaries"][0]))),
-            previous=dict(zip(SUMMARY_NAMES, map(float, out["previous"][0]))),
+            summary=out["summaries"][0],
+            previous=out["previous"][0],
             counters=dict(zip(COUNTER_NAMES, map(int, out["counters"][0]))),
             status=status_name(out["status"][0]),
             status_detail=status_detail(out["status"][0]),
@@ -85,33 +120,34 @@ class SimulationResult:
                "beats": self.beats, "beat_to_beat_change": self.beat_to_beat_change,
                "at_steady_state": self.at_steady_state}
         out.update(self.body)
-        out.update(self.summary)
-        out.update(self.echo)
+        out.update(self.summary.to_dict())
+        out.update(self.echo.to_dict())
         out.update(self.counters)
         return out
 
 
-def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, beats: int = 10,
-             method: str = "tsit5", dt: float | None = None, rtol: float | None = None,
-             atol: float | None = None, parameter_set: str = "default",
-             overrides: dict[str, float] | None = None, waveform: bool = False,
-             parameters: np.ndarray | None = None, steady: bool = False,
-             steady_tol: float = STEADY_TOL, max_beats: int = STEADY_MAX_BEATS,
-             ) -> SimulationResult:
+def simulate(  # noqa: PLR0913 (the options of popsim simulate, by name)
+        valve: str = DEFAULT_VALVE, case: int = 1, area_cm2: float | None = None,
+        beats: int = 10, method: str = METHOD_NAMES[0], dt: float | None = None,
+        rtol: float | None = None, atol: float | None = None, parameter_set: str = "default",
+        sets: dict[str, float] | None = None, waveform: bool = False,
+        parameters: np.ndarray | None = None, steady: bool = False,
+        steady_tol: float = STEADY_TOL, max_beats: int = STEADY_MAX_BEATS,
+) -> SimulationResult:
     """Simulate one patient from the paper's start and summarise the last beat.
 
     By default this is the paper's protocol: exactly ``beats`` beats at rtol 1e-4, atol 1e-6.
     With ``steady`` the patient runs as a cohort row does: at the cohort's tolerances (rtol
     1e-5, atol 1e-7) from 2 beats on until the beat-to-beat change of the summary is below
     ``steady_tol``, at most ``max_beats`` (status not_converged if it is still above).
-    ``parameters`` (a full parameter vector) replaces case, area, parameter_set and overrides.
+    ``parameters`` (a full parameter vector) replaces case, area, parameter_set and sets.
     With ``waveform`` the result carries the last beat's pressures, flows, volumes, angles,
     area ratios, Reynolds numbers and loss coefficients at every accepted step."""
     code = valve_model_code(valve)
     if steady:
         if not 0 < steady_tol < 1:
-            raise InputError("steady-tol", "in (0, 1)", steady_tol)
-        beats_min, beats_max, tol = MIN_BEATS, check_beats(max_beats, "max-beats"), steady_tol
+            raise InputError("steady_tol", "in (0, 1)", steady_tol)
+        beats_min, beats_max, tol = MIN_BEATS, check_beats(max_beats, "max_beats"), steady_tol
         rtol, atol = (COHORT_RTOL if rtol is None else rtol), (COHORT_ATOL if atol is None
                                                                else atol)
     else:
@@ -121,7 +157,7 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
                                                               else atol)
     settings = SolverSettings(method=method, rtol=rtol, atol=atol, dt=dt)
     if parameters is None:
-        vector = patient_vector(case, area_cm2, parameter_set, overrides)
+        vector = patient_vector(case, area_cm2, parameter_set, sets)
     else:
         vector = parameter_vector(parameters)
     if waveform:
@@ -134,28 +170,21 @@ def simulate(valve: str = "M3", case: int = 1, area_cm2: float | None = None, be
 
 def waveform_columns() -> list[str]:
     """The observables' columns: the right-hand-side outputs (popsim.model.tables.RHS_OUTPUTS), then
-    per valve the nozzle law's loss terms and the jet velocity (kernels/observe.py)."""
-    per_valve = ["k_contraction", "k_friction", "k_expansion", "friction_factor", "velocity"]
-    assert len(per_valve) == N_PER_VALVE
-    return [*RHS_OUTPUT_NAMES, *(f"{name}_{v}" for v in VALVES for name in per_valve)]
-
-
-WAVEFORM_UNITS = {
-    "time_s": "s", "q": "mL/s", "dp": "mmHg", "p": "mmHg", "v": "mL", "theta": "deg",
-    "omega": "rad/s", "ar": "1", "re": "1", "kt": "1", "k": "1", "friction": "1",
-    "velocity": "m/s", "held": "1 open, -1 closed, 0 free",
-}
+    per valve the nozzle law's loss terms and the jet velocity (kernels/waveform_observables.py)."""
+    assert len(OBSERVED_PER_VALVE) == N_PER_VALVE
+    return [*RHS_OUTPUT_NAMES, *(f"{row.name}_{v}" for v in VALVES for row in OBSERVED_PER_VALVE)]
 
 
 def waveform_frame(wave: np.ndarray, vector: np.ndarray, code: int) -> pd.DataFrame:
-    """The recorded beat as a table: one row per accepted point, every observable a column."""
+    """The recorded beat as a table: one row per accepted point, every observable a column
+    (popsim.model.tables.WAVEFORM: angles in degrees), units in ``attrs["units"]``."""
     n = wave.shape[0]
     obs = np.empty((n, len(waveform_columns())))
     observe_rows(wave, n, np.ascontiguousarray(vector), code, obs)
     frame = {"time_s": wave[:, 0]}
     for j, name in enumerate(layout.STATE_NAMES):
         column = wave[:, 1 + j]
-        if name.startswith("theta"):
+        if STATE_UNITS[name] == RADIANS:
             column = np.degrees(column)
         frame[name] = column
     for j, name in enumerate(waveform_columns()):
@@ -164,22 +193,15 @@ def waveform_frame(wave: np.ndarray, vector: np.ndarray, code: int) -> pd.DataFr
         frame[name] = obs[:, j]
     for v, name in enumerate(VALVES):
         frame[f"held_{name}"] = wave[:, 1 + layout.N_STATES + v].astype(np.int8)
-    return pd.DataFrame(frame)
-
-
-def _unit_of_waveform_column(name: str) -> str:
-    if name in WAVEFORM_UNITS:
-        return WAVEFORM_UNITS[name]
-    for prefix in sorted(WAVEFORM_UNITS, key=len, reverse=True):
-        if name.startswith(prefix + "_"):
-            return WAVEFORM_UNITS[prefix]
-    return ""
+    assert list(frame) == list(WAVEFORM_NAMES), "waveform columns differ from the table's"
+    return with_units(pd.DataFrame(frame), WAVEFORM_UNITS)
 
 
 def write_waveform(result, path: Path) -> None:
     """The last beat of a simulation as Parquet: one row per accepted point."""
     frame = result.waveform
     table = pa.Table.from_pandas(frame, preserve_index=False)
-    units = {name: _unit_of_waveform_column(name) for name in frame.columns}
-    meta = popsim_metadata({"units": units, "valve": result.valve, "summary": result.summary})
+    units = {name: WAVEFORM_UNITS.get(name, "") for name in frame.columns}
+    meta = popsim_metadata({"units": units, "valve": result.valve,
+                            "summary": result.summary.to_dict()})
     write_table_atomically(with_metadata(table, meta), path)

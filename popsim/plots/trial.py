@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from popsim.errors import InputError
 from popsim.io.columns import is_trial_table
 from popsim.model.clinical import HIGH_RESIDUAL_GRADIENT_MMHG, PPM_LEVELS
-from popsim.plots.figures import THRESHOLD_COLOR, _caption, population_caption
+from popsim.plots.style import THRESHOLD_COLOR, _caption, population_caption
 
 # mismatch colours: none, moderate, severe (a sequential warning order)
 PPM_COLORS = dict(zip(PPM_LEVELS, ("#1a9850", "#fdae61", "#d73027")))

@@ -151,7 +151,14 @@ def parse_catalogue(text: str, name: str, where: str = "catalogue") -> Prosthesi
     sizing = _choice(head.get("sizing"), SIZING_MEASURES, f"{where}.prosthesis.sizing")
     overlap = _choice(head.get("overlap", "larger"), OVERLAP_RULES,
                       f"{where}.prosthesis.overlap")
-    entries = data.get("sizes")
+    sizes = _sizes(data.get("sizes"), where)
+    return Prosthesis(head.get("name", name), head.get("label", name), kind, sizing, overlap,
+                      _text(head, "sizing_source", f"{where}.prosthesis"), sizes, text)
+
+
+def _sizes(entries, where: str) -> tuple:
+    """The [[sizes]] tables, checked, from the smallest annulus up: labels distinct, annulus
+    ranges that rise with the size."""
     if not isinstance(entries, list) or not entries:
         raise InputError(f"{where}.sizes", "one [[sizes]] table per size, at least one")
     sizes = tuple(sorted((_size(e, f"{where}.sizes[{i}]") for i, e in enumerate(entries)),
@@ -164,8 +171,7 @@ def parse_catalogue(text: str, name: str, where: str = "catalogue") -> Prosthesi
                 and smaller.annulus_high < larger.annulus_high):
             raise InputError(f"{where}.sizes", "annulus ranges that rise with the size "
                              f"({smaller.name} and {larger.name} do not)")
-    return Prosthesis(head.get("name", name), head.get("label", name), kind, sizing, overlap,
-                      _text(head, "sizing_source", f"{where}.prosthesis"), sizes, text)
+    return sizes
 
 
 def load_catalogue(reference: str | Path, field: str = "prosthesis") -> Prosthesis:

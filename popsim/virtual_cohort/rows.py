@@ -10,10 +10,12 @@ import pandas as pd
 import pyarrow as pa
 
 from popsim.kernels import layout
+from popsim.cohorts.grades import grade_of_area
 from popsim.cohorts.spec import CohortSpec, load_spec
 from popsim.cohorts.timing import ActivationTiming
 from popsim.model.body import BODY_SIZE_NAMES
-from popsim.virtual_cohort.members import CohortRequest, Members, describe
+from popsim.virtual_cohort.request import CohortRequest, describe
+from popsim.virtual_cohort.sampling import Members
 from popsim.io.columns import (
     EJECTION_SHARE_COLUMN, EJECTION_TIME_REGRESSION, GRADE_CATEGORIES, categorical_columns,
     cohort_columns, column_index, column_units, initial_state_column,
@@ -38,9 +40,7 @@ def default_timing() -> ActivationTiming:
 
 def group_categories(request: CohortRequest) -> tuple[str, ...]:
     """The grade column's categories: every grade in clinical order (so tables of different
-    grades concatenate), the paper's cases in order, or a sweep's areas in its order."""
-    if request.areas is not None:
-        return tuple(request.groups)
+    grades, and sweeps, concatenate), or the paper's cases in order."""
     if request.case is not None:
         return tuple(f"case {case}" for case in sorted(CASES))
     return GRADE_CATEGORIES
@@ -52,6 +52,14 @@ def member_areas(request: CohortRequest, members: Members, lo: int, hi: int) -> 
         return np.asarray(request.areas, dtype=np.float64)[members.member_id[lo:hi] // request.n]
     return members.params[PARAMETER_INDEX["ar_max_ao"], lo:hi] * base_area_cm2(
         members.params[PARAMETER_INDEX["d_base_ao"], lo:hi])
+
+
+def member_grades(request: CohortRequest, members: Members, lo: int, hi: int) -> np.ndarray:
+    """The grade column: the member's group (a grade, or 'case N'); in a sweep the grade of the
+    area the member is run at (area_cm2 holds the area itself)."""
+    if request.areas is not None:
+        return grade_of_area(member_areas(request, members, lo, hi))
+    return members.group[lo:hi]
 
 
 def patient_ids(request: CohortRequest, members: Members, lo: int, hi: int) -> np.ndarray:
@@ -88,7 +96,7 @@ def chunk_table(request: CohortRequest, members: Members, lo: int, hi: int,
     columns = {
         "member_id": members.member_id[lo:hi],
         "patient_id": patient_ids(request, members, lo, hi),
-        "grade": members.group[lo:hi],
+        "grade": member_grades(request, members, lo, hi),
         "valve_model": np.full(hi - lo, request.valve.upper()),
         "sex": np.where(members.male[lo:hi], "male", "female"),
         "status": np.array([status_name(c) for c in codes]),

@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
-from popsim.virtual_cohort.members import (
-    CohortRequest, Members, run_chunks, sample_members, start_members,
-)
+from popsim.io.chunks import ChunkStore
 from popsim.io.guard import RUN_SIBLINGS, OutputLock, check_parquet_target, check_unlocked
 from popsim.progress import Progress
-from popsim.io.chunks import ChunkStore
+from popsim.virtual_cohort.pipeline import run_chunks
+from popsim.virtual_cohort.request import CohortRequest
 from popsim.virtual_cohort.rows import chunk_table, output_metadata
+from popsim.virtual_cohort.sampling import Members, sample_members
+from popsim.virtual_cohort.starts import start_members
+
+
+@dataclass
+class RunPlan:
+    """A run that passed every check (prepare_run): its request, its output, whether it
+    resumes, its sampled members (started later) and whether ``OUT.parts/`` is kept."""
+    request: CohortRequest
+    out: Path
+    resume: bool
+    members: Members
+    keep_parts: bool
 
 
 def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:
@@ -20,33 +33,28 @@ def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:
 
 
 def prepare_run(request: CohortRequest, out: Path, resume: bool,
-                store: type[ChunkStore] = ChunkStore, overwrite: bool = False) -> Members:
-    """Everything that can refuse a run, before anything is created: the output path (an
-    existing result only with ``overwrite``), its lock, an interrupted run in ``OUT.parts/``
-    and the members' parameters (sampled here, started later). Raises InputError; returns
-    the sampled members."""
+                store: type[ChunkStore] = ChunkStore, overwrite: bool = False) -> RunPlan:
+    """Everything that can refuse a run, once and before anything is created: the output path
+    (an existing result only with ``overwrite``), its lock, an interrupted run in
+    ``OUT.parts/`` and the members' parameters (sampled here, started later). Raises
+    InputError."""
     out = Path(out)
     if store.layout == "file":
         check_parquet_target(out, beside=RUN_SIBLINGS, overwrite=overwrite or resume)
     check_unlocked(out)
-    store.check(out, request.fingerprint(), resume)
-    return sample_members(request)
+    keep = store.check(out, request.fingerprint(), resume)
+    return RunPlan(request, out, resume, sample_members(request), keep)
 
 
-def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
-                   progress: Progress | None = None, command: str | None = None,
-                   members: Members | None = None, overwrite: bool = False) -> Path:
-    """Sample the cohort, integrate the chunks not yet saved, and write ``out``.
+def run_plan(plan: RunPlan, progress: Progress | None = None,
+             command: str | None = None) -> Path:
+    """Integrate the chunks of a prepared run not yet saved, and write its output.
 
     Every chunk is saved as it finishes; an interrupted run (Ctrl-C, a kill, a crash) keeps
-    them, and ``resume=True`` computes only the missing ones. An existing ``out`` is
-    replaced only with ``overwrite``. ``members`` are those prepare_run returned, if it was
-    called first. Returns ``out``."""
-    out = Path(out)
-    if members is None:
-        members = prepare_run(request, out, resume, overwrite=overwrite)
-    with OutputLock(out, command):
-        store = ChunkStore(out, request.fingerprint(), resume)
+    them, and a resumed plan computes only the missing ones. Returns the output's path."""
+    request, members = plan.request, plan.members
+    with OutputLock(plan.out, command):
+        store = ChunkStore(plan.out, request.fingerprint(), plan.resume, keep=plan.keep_parts)
         bounds = chunk_bounds(request)
         done = store.done(bounds)
         progress = progress or Progress(request.size, quiet=True)
@@ -61,4 +69,13 @@ def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
                 progress.update(hi - lo)
         progress.update(0, final=True)
         store.finish(len(bounds), output_metadata(request, command))
-    return out
+    return plan.out
+
+
+def run_to_parquet(request: CohortRequest, out: Path, resume: bool = False,
+                   progress: Progress | None = None, command: str | None = None,
+                   overwrite: bool = False) -> Path:
+    """prepare_run, then run_plan: the cohort of ``request`` written to ``out`` (an existing
+    ``out`` replaced only with ``overwrite``; ``resume=True`` continues an interrupted run).
+    Returns ``out``."""
+    return run_plan(prepare_run(request, out, resume, overwrite=overwrite), progress, command)

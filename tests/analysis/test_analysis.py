@@ -13,7 +13,7 @@ from helpers import run_popsim
 from SALib.test_functions import Ishigami
 
 from popsim.analysis.summaries import describe
-from popsim.virtual_cohort.members import CohortRequest
+from popsim.virtual_cohort.request import CohortRequest
 from popsim.patient.echo import GORLIN_CONSTANT, grade_of
 from popsim.virtual_cohort.run import run_to_parquet
 from popsim.analysis.sobol import sobol_indices

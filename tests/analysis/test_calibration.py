@@ -12,9 +12,9 @@ from helpers import run_cli
 import popsim
 from popsim.analysis.summaries import describe
 from popsim.calibration.observables import OBSERVABLE_INDEX
-from popsim.calibration.patient import (
-    Measurement, Patient, PatientModel, parse_patient, posterior_members, sample_posterior,
-)
+from popsim.calibration.patient import Measurement, Patient, PatientModel, parse_patient
+from popsim.calibration.posterior import sample_posterior
+from popsim.calibration.predictive import posterior_members
 from popsim.calibration.population import fit_population
 from popsim.calibration.targets import load_targets, parse_targets, shipped_targets
 from popsim.calibration.weights import maximum_entropy_weights
@@ -397,7 +397,7 @@ def test_a_chain_that_never_moves_is_a_failure_not_a_posterior():
 def test_grade_of_area_names_every_area():
     """Above the mild band is no stenosis, below the critical band still critical (issue 28:
     areas of 2.0 cm2 and above were labelled mild)."""
-    from popsim.calibration.patient import grade_of_area
+    from popsim.cohorts.grades import grade_of_area
     areas = np.array([0.2, 0.3, 0.59, 0.6, 0.99, 1.0, 1.49, 1.5, 1.99, 2.0, 3.5])
     assert grade_of_area(areas).tolist() == [
         "critical", "critical", "critical", "severe", "severe", "moderate", "moderate",
@@ -428,7 +428,7 @@ def gaussian_model(measurements=()):
 
 def test_a_chain_too_short_for_emcees_rule_is_warned_of_and_says_so():
     """A 20-step chain is warned of; a long one is not."""
-    from popsim.calibration.patient import AUTOCORRELATION_LENGTHS
+    from popsim.calibration.posterior import AUTOCORRELATION_LENGTHS
     from popsim.errors import PopsimWarning
 
     with pytest.warns(PopsimWarning, match="too short for emcee's rule of 50 autocorrelation "
@@ -456,7 +456,7 @@ def test_posterior_draws_are_thinned_and_distinct():
 
 
 def test_the_predictive_check_places_each_measurement_in_its_prediction():
-    from popsim.calibration.patient import predictive_check
+    from popsim.calibration.predictive import predictive_check
 
     measured = (Measurement("heart_rate_bpm", 60.0, 2.0),
                 Measurement("heart_rate_bpm", 90.0, 2.0))

@@ -18,9 +18,12 @@ from helpers import run_popsim
 from popsim.cohorts.sampler import sample
 from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spec
 from popsim.kernels import layout as L
-from popsim.virtual_cohort.members import (
-    MIN_PILOTS, QUADRATIC_MIN_PILOTS, CohortRequest, build_members, circulating_volume,
-    design_matrix, pilot_count, run_chunk, sample_members, start_volume,
+from popsim.virtual_cohort.batches import run_chunk
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import sample_members
+from popsim.virtual_cohort.starts import (
+    MIN_PILOTS, QUADRATIC_MIN_PILOTS, build_members, circulating_volume, design_matrix,
+    pilot_count, start_volume,
 )
 from popsim.solver import run_cohort
 from popsim.errors import InputError
@@ -386,7 +389,7 @@ def test_on_a_gpu_the_next_chunk_is_launched_before_the_last_one_is_collected(mo
     the rows still come back chunk by chunk, in order, each reported once."""
     import types
 
-    import popsim.virtual_cohort.members as virtual_cohort
+    import popsim.virtual_cohort.pipeline as virtual_cohort
 
     events = []
 
@@ -416,7 +419,7 @@ def test_on_a_gpu_the_next_chunk_is_launched_before_the_last_one_is_collected(mo
 def test_compiling_the_kernels_is_said_once_with_its_time(monkeypatch):
     """A compile that outlasts COMPILE_NOTICE_AFTER_S is announced, then timed; kernels this
     process has already are not compiled again and nothing is said."""
-    import popsim.solver as engine
+    import popsim.solver as solver
     from popsim.solver import SolverSettings, compile_kernels
 
     compile_kernels(SolverSettings())  # compiled or loaded from the disk cache, once
@@ -431,11 +434,11 @@ def test_compiling_the_kernels_is_said_once_with_its_time(monkeypatch):
             time.sleep(0.3)
             self.overloads[signature] = True
 
-    monkeypatch.setattr(engine, "simulate_member", SlowKernel())
-    monkeypatch.setattr(engine, "COMPILE_NOTICE_AFTER_S", 0.05)
+    monkeypatch.setattr(solver, "simulate_member", SlowKernel())
+    monkeypatch.setattr(solver, "COMPILE_NOTICE_AFTER_S", 0.05)
     seconds = compile_kernels(SolverSettings(), said.append)
     assert seconds >= 0.3
-    assert said == [engine.COMPILE_NOTICES["cpu"], f"kernels compiled in {seconds:.0f} s"]
+    assert said == [solver.COMPILE_NOTICES["cpu"], f"kernels compiled in {seconds:.0f} s"]
     said.clear()
     assert compile_kernels(SolverSettings(), said.append) == 0.0
     assert said == []
@@ -446,7 +449,7 @@ def test_the_memory_check_covers_the_fitted_starts_peak():
     features, the predicted and conformed states, beside the parameters) fit in MEMBER_BYTES
     with room to spare."""
     from popsim.kernels import layout
-    from popsim.virtual_cohort.members import MEMBER_BYTES
+    from popsim.virtual_cohort.request import MEMBER_BYTES
 
     members = sample_members(CohortRequest(n=64, grade="severe", seed=0))
     params = members.params

@@ -20,12 +20,12 @@ distributed = pytest.importorskip("distributed")  # CI installs it: popsim[test]
 pytestmark = pytest.mark.slow  # a cluster of worker processes: .ci/run runs them apart
 
 from popsim.analysis.summaries import read_results  # noqa: E402
-from popsim.virtual_cohort.members import CohortRequest  # noqa: E402
+from popsim.virtual_cohort.request import CohortRequest  # noqa: E402
 from popsim.progress import Progress  # noqa: E402
 from popsim.cluster.worker import warm_kernels, worker_stats  # noqa: E402
 from popsim.cluster.client import run_on_dask  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
-from popsim.virtual_cohort.member import simulate_member_row  # noqa: E402
+from popsim.virtual_cohort.saved_member import simulate_member_row  # noqa: E402
 from popsim.virtual_cohort.run import run_to_parquet  # noqa: E402
 
 # M1 with few beats: the fastest members (the kill test uses M3, whose partitions take long
@@ -81,7 +81,8 @@ def test_rows_equal_a_local_run_in_any_partitioning(client, tmp_path):
         pd.testing.assert_frame_equal(local, via_metadata, check_exact=True)
     # popsim's own readers: analyze and plot take the directory, simulate --member a part or
     # the directory, rows counted over the parts
-    pd.testing.assert_frame_equal(local, read_results(out), check_exact=True)
+    pd.testing.assert_frame_equal(read_results(tmp_path / "local.parquet"), read_results(out),
+                                  check_exact=True)
     again = simulate_member_row(f"{out}/part-000001.parquet:1")  # member 5: 4 per partition
     assert again.summary["ao_mean_gradient_mmhg"] == local.ao_mean_gradient_mmhg[5]
     for row in (5, 13):
@@ -289,14 +290,47 @@ def test_without_dask_installed_the_error_says_how_to_install_it(tmp_path):
 
 
 def test_a_local_run_does_not_import_dask(tmp_path):
-    code = ("import sys; from popsim import cli; from popsim.api import RunRequest; "
-            "from pathlib import Path; "
-            "cli._run_request(RunRequest(dict(n=2, grade='severe'), valve='M1', "
-            "steady_tol=1e-3, max_beats=3, start='limit-cycle', chunk_size=2, "
-            "out=Path(sys.argv[1])), True); "
+    code = ("import sys; from popsim import CohortRun; "
+            "CohortRun(n=2, grade='severe', valve='M1', steady_tol=1e-3, max_beats=3, "
+            "start='limit-cycle', chunk_size=2, out=sys.argv[1]).run(); "
             "assert 'distributed' not in sys.modules and 'dask' not in sys.modules")
     run = subprocess.run([sys.executable, "-c", code, str(tmp_path / "a.parquet")],
                          capture_output=True, text=True, timeout=300,
                          env=dict(os.environ))
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "a.parquet").is_file()
+
+
+def test_popsim_cohort_on_dask_gives_the_rows_of_a_local_run(client, tmp_path):
+    """popsim.cohort and popsim.sweep schedule on Dask from Python: a client of one's own, or a
+    local cluster of workers the call starts (scheduler="dask", workers=2); the rows are the
+    local run's."""
+    import popsim
+    options = dict(n=8, seed=5, chunk_size=3, **FAST)
+    local = popsim.cohort(**options)
+    on_client = popsim.cohort(**options, client=client)
+    pd.testing.assert_frame_equal(local, on_client, check_exact=True)
+    out = tmp_path / "w.parquet"
+    started = popsim.cohort(**options, scheduler="dask", workers=2, out=out)
+    pd.testing.assert_frame_equal(local, started, check_exact=True)
+    assert out.is_dir() and (out / "_metadata").exists()  # a dataset, as the command writes
+    sweep = dict(areas=[0.7, 1.1], n=4, seed=2, valve="M1", max_beats=6)
+    pd.testing.assert_frame_equal(popsim.sweep(**sweep), popsim.sweep(**sweep, client=client),
+                                  check_exact=True)
+    with pytest.raises(InputError, match="client must be given without address and workers"):
+        popsim.cohort(**options, client=client, workers=2)
+    with pytest.raises(InputError, match="device must be cpu with the dask scheduler"):
+        popsim.cohort(**options, client=client, device="cuda")
+
+
+def test_a_trial_on_dask_gives_the_rows_of_a_local_trial(client, tmp_path):
+    """popsim.implant with a client: the pairs' members run on the workers, this process
+    writes the file, and the rows are a local trial's."""
+    import popsim
+    cohort = tmp_path / "severe.parquet"
+    popsim.cohort(n=12, grade="severe", seed=3, valve="M1", out=cohort)
+    local = popsim.implant(cohort, ["sapien3", "evolut_pro"], seed=1, chunk_size=5)
+    remote = popsim.implant(cohort, ["sapien3", "evolut_pro"], seed=1, chunk_size=5,
+                            client=client)
+    pd.testing.assert_frame_equal(local, remote, check_exact=True)
+    assert (local.status == "ok").sum() > 0

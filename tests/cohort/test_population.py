@@ -10,14 +10,15 @@ import pytest
 from helpers import run_cli
 
 from popsim.calibration.definition import fit_marginal, fittable
-from popsim.calibration.iterations import best_iteration, calibrate_definition
+from popsim.calibration.definition import best_iteration, calibrate_definition
 from popsim.calibration.targets import parse_targets
 from popsim.cohorts.copula import normal_quantile, truncated_cdf, truncated_quantile
 from popsim.cohorts.sampler import correlated_uniforms, sample, sample_ejection_share
 from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spec
 from popsim.errors import InputError
 from popsim.model.parameters import PARAMETER_INDEX, default_vector
-from popsim.virtual_cohort.members import CohortRequest, sample_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import sample_members
 
 CORRELATED = """
 [[correlations]]
@@ -742,7 +743,7 @@ def test_rows_of_the_default_are_the_models(default_severe):
 def test_groups_of_members_are_held_to_one_population():
     """A heart rate measured in the severe members only: with the groups held to one
     population, the mild members' weighted heart periods follow the severe ones'."""
-    from popsim.calibration.iterations import weigh
+    from popsim.calibration.definition import weigh
     rng = np.random.default_rng(9)
     table = pd.DataFrame({"status": "ok", "sex": rng.choice(["female", "male"], 6000),
                           "grade": np.repeat(["mild", "severe"], 3000),
@@ -774,10 +775,9 @@ def test_a_cohort_of_a_paper_case_draws_from_the_nominal_definition(tmp_path):
     """cohort --case keeps the paper's nominal patient: without --spec its members come from
     the nominal definition, not the fitted default."""
     import popsim
-    from popsim.api import RunRequest
-    request = RunRequest(dict(n=3, grade=None, case=4), valve="M1", seed=2).cohort_request()
+    request = popsim.CohortRun(n=3, grade=None, case=4, valve="M1", seed=2).request()
     assert request.spec.name == load_spec(NOMINAL_SPEC).name
-    graded = RunRequest(dict(n=3, grade="severe"), valve="M1", seed=2).cohort_request()
+    graded = popsim.CohortRun(n=3, grade="severe", valve="M1", seed=2).request()
     assert graded.spec.name == load_spec().name
     frame = popsim.cohort(n=3, case=4, valve="M1", seed=2, max_beats=4)
     assert "nominal" in frame.attrs["popsim"]["cohort_definition"]

@@ -10,7 +10,8 @@ import pytest
 
 from popsim.cohorts.spec import DEFAULT_SPEC, NOMINAL_SPEC, load_spec, parse_spec
 from popsim import simulate
-from popsim.virtual_cohort.members import CohortRequest, build_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.starts import build_members
 from popsim.errors import InputError
 from popsim.model.parameters import PARAMETER_INDEX
 from popsim.virtual_cohort.run import run_to_parquet
@@ -23,7 +24,7 @@ def default_without_timing(timing: bool = False):
     correlations of the timing law's drawn share (the others kept)."""
     import tomllib
 
-    from popsim.calibration.definition import definition_toml
+    from popsim.calibration.toml_text import definition_toml
     data = tomllib.loads(DEFAULT_SPEC.read_text())
     if not timing:
         del data["timing"]

@@ -92,9 +92,11 @@ def test_provenance_names_the_libraries_the_cpu_and_the_commit(graded):
 
 
 def test_api_names_are_functions_whatever_was_imported():
-    import popsim.virtual_cohort.members  # noqa: F401  (a submodule must not shadow popsim.cohort)
+    import popsim.virtual_cohort.sampling  # noqa: F401  (a submodule must not shadow popsim.cohort)
     import popsim.io.read  # noqa: F401
-    assert callable(popsim.cohort) and callable(popsim.sweep) and callable(popsim.read)
+    import popsim.api.analysis  # noqa: F401
+    for name in ("cohort", "sweep", "read", "analyze", "export", "parameters", "plot"):
+        assert callable(getattr(popsim, name)), name
 
 
 def test_api_frame_is_the_file(graded):
@@ -110,8 +112,15 @@ def test_sweep_areas_are_exact_and_patients_are_paired(swept):
         assert len(patient) == 3
         for name in ("heart_period", "d_base_ao", "lv_es", "height_cm"):
             assert patient[name].nunique() == 1, name  # the same patient at each area
-    assert list(swept.grade.cat.categories) == ["area 0.7", "area 0.30000000000000004",
-                                                "area 1.3"]
+    # grade keeps grade values: the grade of the area each row runs at, in clinical order
+    assert list(swept.grade.cat.categories) == list(GRADE_CATEGORIES)
+    assert swept.groupby("area_cm2").grade.unique().map(list).to_dict() == {
+        0.1 + 0.2: ["critical"], 0.7: ["severe"], 1.3: ["moderate"]}
+    from popsim.analysis.summaries import grouping, is_sweep
+    assert grouping(swept) == "area_cm2"
+    unlabelled = swept.copy()
+    unlabelled.attrs = {}  # a sweep without its file's request: known from its paired rows
+    assert is_sweep(unlabelled) and not is_sweep(unlabelled[unlabelled.area_cm2 == 0.7])
 
 
 def test_read_restores_categories_of_a_plain_string_file(tmp_path, graded):

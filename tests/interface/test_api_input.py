@@ -55,7 +55,7 @@ def test_crafted_metadata_is_read_as_damaged_not_as_a_crash(tmp_path):
     pq.write_table(table, path)
     frame = popsim.read(path)
     assert frame.attrs["popsim"]["request"] == deep  # left as the text it is
-    from popsim.virtual_cohort.member import read_member
+    from popsim.virtual_cohort.saved_member import read_member
     with pytest.raises(InputError, match="popsim.request metadata is damaged"):
         read_member(f"{path}:0")
 

@@ -29,7 +29,8 @@ from popsim.calibration.patient import parse_patient
 from popsim.calibration.targets import parse_targets, shipped_targets
 from popsim.cohorts.grades import GRADES
 from popsim.cohorts.spec import DEFAULT_SPEC, parse_spec
-from popsim.virtual_cohort.members import CohortRequest, sample_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import sample_members
 from popsim.errors import InputError
 from popsim.model.parameters import PARAMETER_NAMES, PARAMETERS
 from popsim.prosthesis.catalogue import parse_catalogue, shipped_catalogues

@@ -1,71 +1,37 @@
-"""The library's shape: popsim/ in stage folders with few modules at its top, and functions
-that read in one screen (Numba kernels aside, in kernels/ and the research steppers, whose
-loops stay whole for the compiler)."""
+"""The code's shape, checked by the tools made for it: ruff's complexity, branch, statement
+and argument-count rules (configured in pyproject.toml, Numba kernels exempt) here, and the
+one-way layers by import-linter (tests/interface/test_packaging.py)."""
 
-import ast
+import subprocess
+import sys
 
+import pytest
 from helpers import ROOT
 
-FUNCTION_LINES = 60   # a function longer than this does more than one job
-TOP_MODULES = 10      # at most this many modules directly in popsim/
-SUBPACKAGES = 5       # at least this many stage folders
+SHAPE_RULES = "C901,PLR0912,PLR0913,PLR0915"
 
 
-def python_sources():
-    """popsim's own Python files outside kernels/: the package, cohorts/, cli.py, the
-    benchmarks users run and the experiments."""
-    files = [ROOT / "cli.py", *(ROOT / "cohorts").rglob("*.py"),
-             *(ROOT / "benchmarks").rglob("*.py"), *(ROOT / "research").rglob("*.py")]
-    files += [path for path in (ROOT / "popsim").rglob("*.py")
-              if not path.is_symlink() and "kernels" not in path.relative_to(ROOT).parts]
-    return sorted(set(files))
+def ruff(*args, cwd=ROOT):
+    pytest.importorskip("ruff")  # popsim[test] brings it
+    return subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache",
+                           "--output-format", "concise", *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
-def long_functions(files, limit: int = FUNCTION_LINES):
-    """(lines, file name, function) of every function in ``files`` longer than ``limit`` lines,
-    decorators, signature and docstring included; a Numba kernel (@njit, @jit) aside."""
-    found = []
-    for path in files:
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and \
-                    not is_numba_kernel(node):
-                first = min([node.lineno, *(d.lineno for d in node.decorator_list)])
-                lines = node.end_lineno - first + 1
-                if lines > limit:
-                    found.append((lines, path.name, node.name))
-    return sorted(found, reverse=True)
+def test_every_function_has_the_shape_ruff_checks():
+    run = ruff("--select", SHAPE_RULES, ".")
+    assert run.returncode == 0, run.stdout + run.stderr
 
 
-def is_numba_kernel(node) -> bool:
-    """Whether a function is compiled by Numba: decorated @njit, @jit or @numba.njit(...)."""
-    for decorator in node.decorator_list:
-        target = decorator.func if isinstance(decorator, ast.Call) else decorator
-        name = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
-        if name in ("njit", "jit"):
-            return True
-    return False
-
-
-def test_no_function_outside_the_kernels_is_longer_than_one_screen():
-    assert long_functions(python_sources()) == []
-
-
-def test_the_length_check_finds_a_function_one_line_too_long(tmp_path):
-    source = tmp_path / "long.py"
-    body = "    x = 1\n"
-    source.write_text("def long():\n" + body * FUNCTION_LINES
-                      + "\n\n@staticmethod\ndef decorated():\n" + body * (FUNCTION_LINES - 2)
-                      + "\n\n@njit(cache=True)\ndef kernel():\n" + body * FUNCTION_LINES
-                      + "\n\ndef short():\n    pass\n")
-    assert long_functions([source]) == [(FUNCTION_LINES + 1, "long.py", "long")]
-    assert long_functions([source], FUNCTION_LINES - 1) == [
-        (FUNCTION_LINES + 1, "long.py", "long"), (FUNCTION_LINES, "long.py", "decorated")]
-
-
-def test_popsim_is_in_stage_folders():
-    package = ROOT / "popsim"
-    modules = [p.name for p in package.glob("*.py")]
-    folders = [p.name for p in package.iterdir()
-               if p.is_dir() and not p.is_symlink() and (p / "__init__.py").is_file()]
-    assert len(modules) <= TOP_MODULES, sorted(modules)
-    assert len(folders) >= SUBPACKAGES, sorted(folders)
+def test_the_shape_rules_find_a_function_too_complex_or_with_too_many_arguments(tmp_path):
+    branches = "".join(f"    if x == {i}:\n        return {i}\n" for i in range(13))
+    source = tmp_path / "shape.py"
+    source.write_text("def tangled(x):\n" + branches + "    return -1\n\n\n"
+                      "def crowded(a, b, c, d, e, f, g, h, i, j, k):\n    return a\n\n\n"
+                      "def fine(x):\n    return x\n")
+    run = ruff("--config", str(ROOT / "pyproject.toml"), "--select", SHAPE_RULES,
+               str(source), cwd=tmp_path)
+    assert run.returncode == 1
+    assert "C901 `tangled` is too complex (14 > 12)" in run.stdout
+    assert "PLR0913 Too many parameters in function definition (11 > 10)" in run.stdout
+    assert "fine" not in run.stdout

@@ -18,7 +18,9 @@ import pytest
 from helpers import run_cli
 
 from popsim.cohorts.spec import parse_spec
-from popsim.virtual_cohort.members import CohortRequest, build_members, sample_members
+from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.sampling import sample_members
+from popsim.virtual_cohort.starts import build_members
 from popsim.errors import InputError, PopsimWarning
 from popsim.io.guard import OutputLock, check_unlocked, lock_path
 from popsim.io.chunks import parts_directory
@@ -75,7 +77,7 @@ def test_cuda_without_a_gpu_is_one_line_before_any_work(tmp_path, args):
 def test_cuda_with_dask_is_refused(tmp_path):
     line = refused(tmp_path, "cohort", "--n", "5", "--device", "cuda", "--scheduler", "dask",
                    "--out", "x.parquet")
-    assert "--device must be cpu with --scheduler dask" in line
+    assert "--device must be cpu with the dask scheduler" in line
 
 
 @pytest.mark.parametrize("entry, field", [

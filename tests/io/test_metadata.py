@@ -46,8 +46,8 @@ def test_numbered_pieces_sort_in_order_below_the_limit(tmp_path):
 
 
 def test_a_run_of_a_million_chunks_is_refused_by_chunk_size():
-    from popsim.virtual_cohort.members import CohortRequest
+    from popsim.virtual_cohort.request import CohortRequest
     with pytest.raises(InputError) as error:
         CohortRequest(n=PIECES_LIMIT, grade="severe", chunk_size=1)
-    assert error.value.field == "chunk-size"
+    assert error.value.field == "chunk_size"
     CohortRequest(n=PIECES_LIMIT - 1, grade="severe", chunk_size=1)

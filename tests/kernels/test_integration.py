@@ -81,7 +81,7 @@ def test_leaflets_land_with_zero_velocity_and_leave_when_pressure_reverses(model
 
 def _cohort_params():
     vectors = [patient_vector(case) for case in (1, 2, 3, 4, 5)]
-    vectors.append(patient_vector(3, overrides={"heart_period": 0.8, "lv_es": 3.0}))
+    vectors.append(patient_vector(3, sets={"heart_period": 0.8, "lv_es": 3.0}))
     return np.stack(vectors, axis=1)
 
 

@@ -73,6 +73,6 @@ def test_relations_between_parameters_are_checked():
         check_vector(v)
     with pytest.raises(InputError, match="area"):
         patient_vector(1, area_cm2=6.0)
-    with pytest.raises(InputError, match="parameter-set"):
+    with pytest.raises(InputError, match="parameter_set"):
         default_vector("nope")
     assert np.all(np.isfinite(patient_vector(5)))

@@ -11,8 +11,9 @@ from popsim.errors import InputError
 from popsim.io.guard import OutputLock
 from popsim.prosthesis import trial as trial_module
 from popsim.prosthesis.sizing import ppm_grade
-from popsim.prosthesis.trial import load_trial_request, prepare_trial, run_trial
-from popsim.virtual_cohort.member import simulate_member_row
+from popsim.prosthesis.request import load_trial_request
+from popsim.prosthesis.trial import prepare_trial, run_trial
+from popsim.virtual_cohort.saved_member import simulate_member_row
 
 from tests.helpers import run_cli
 from tests.prosthesis.test_catalogue import FAMILY
@@ -138,7 +139,7 @@ def test_an_interrupted_trial_resumes_to_the_same_rows(cohort_file, trial, tmp_p
                                                        monkeypatch):
     out = tmp_path / "cut.parquet"
     request = load_trial_request(cohort_file, ["sapien3", "evolut_pro"], seed=3, chunk_size=10)
-    real = trial_module._kernel_rows
+    real = trial_module.chunk_result
     calls = []
 
     def cut(*args):
@@ -147,10 +148,10 @@ def test_an_interrupted_trial_resumes_to_the_same_rows(cohort_file, trial, tmp_p
             raise KeyboardInterrupt
         return real(*args)
 
-    monkeypatch.setattr(trial_module, "_kernel_rows", cut)
+    monkeypatch.setattr(trial_module, "chunk_result", cut)
     with pytest.raises(KeyboardInterrupt):
         run_trial(request, out)
-    monkeypatch.setattr(trial_module, "_kernel_rows", real)
+    monkeypatch.setattr(trial_module, "chunk_result", real)
     assert not out.exists() and len(list(out.with_name(out.name + ".parts").glob("chunk-*"))) == 2
     with pytest.raises(InputError, match="resume"):
         prepare_trial(request, out, resume=False)

@@ -20,7 +20,7 @@ from popsim.kernels.summary import (
 from popsim import simulate
 from popsim.model.body import body_surface_area, complete_body
 from popsim.cohorts.spec import NOMINAL_SPEC, load_spec
-from popsim.virtual_cohort.members import CohortRequest
+from popsim.virtual_cohort.request import CohortRequest
 from popsim.patient.echo import FLOW_GRADIENT_CLASSES, flow_gradient_class
 from popsim.model.parameters import PARAMETER_INDEX, default_vector
 from popsim.virtual_cohort.run import run_to_parquet

@@ -12,7 +12,7 @@ PRESSURE_STATES = (L.V_LA, L.V_LV, L.V_RA, L.V_RV, L.P_AS, L.P_SAT, L.P_PS, L.P_
 
 
 @hot_part
-def observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, c, quad, acc, trail, n_trail,
+def observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, const, quad, acc, trail, n_trail,
                  scratch_state, scratch_aux):
     """The step from (t, y) of size h_used, before the state moves on: its quadratures into
     the beat's integrals, and its midpoint, on the continuous extension, into the tracked
@@ -21,18 +21,18 @@ def observe_step(tab_dense, t, h_used, y, k, aux_stages, end, p, c, quad, acc, t
                    acc)
     if h_used > 0.0:
         interpolate_components(tab_dense, y, k, h_used, 0.5, PRESSURE_STATES, scratch_state)
-        valve_pressure_differences(t + 0.5 * h_used, scratch_state, p, c, scratch_aux, 0)
+        valve_pressure_differences(t + 0.5 * h_used, scratch_state, p, const, scratch_aux, 0)
         n_trail = observe_tracked(t + 0.5 * h_used, scratch_state, scratch_aux, 0, acc, trail,
                                   n_trail)
     return n_trail
 
 
 @hot_part
-def observe_point(t, y, held, aux_stages, p, c, acc, trail, n_trail, record, wave, wave_count):
+def observe_point(t, y, held, aux_stages, p, const, acc, trail, n_trail, record, wave, wave_count):
     """The accepted point (t, y), its outputs in aux_stages[0]: tracked extrema, the aortic jet
     and, when recording, the waveform row. Returns the trail length."""
     n_trail = observe_tracked(t, y, aux_stages, 0, acc, trail, n_trail)
-    observe_aortic_jet(t, aux_stages, 0, p, c, acc)
+    observe_aortic_jet(t, aux_stages, 0, p, const, acc)
     if record:
         record_point(t, y, held, wave, wave_count)
     return n_trail

@@ -23,8 +23,8 @@ def observe_rows(wave, n_rows, p, valve_model, out):
     """For each recorded row (t, state, hold flags) the right-hand-side outputs and, per valve,
     the valve-3 loss coefficients K_c, K_f, K_se, the friction factor and the vena-contracta
     velocity Q / (A_base A_r) [m/s]."""
-    c = np.empty(L.N_CONSTANTS)
-    member_constants(p, valve_model, c)
+    const = np.empty(L.N_CONSTANTS)
+    member_constants(p, valve_model, const)
     cache = np.full((L.N_VALVES, L.N_CACHE), math.nan)
     cache[:, L.CACHE_X] = 0.0
     y = np.empty(L.N_STATES)
@@ -37,14 +37,14 @@ def observe_rows(wave, n_rows, p, valve_model, out):
             y[j] = wave[r, 1 + j]
         for v in range(L.N_VALVES):
             held[v] = np.int64(wave[r, 1 + L.N_STATES + v])
-        rhs(t, y, dydt, aux, 0, p, c, held, valve_model, cache)
+        rhs(t, y, dydt, aux, 0, p, const, held, valve_model, cache)
         for j in range(L.N_AUX):
             out[r, j] = aux[0, j]
         for v in range(L.N_VALVES):
             base = L.N_AUX + N_PER_VALVE * v
             ar = aux[0, L.AUX_AR + v]
             q = aux[0, L.AUX_Q + v]
-            out[r, base + OBS_VELOCITY] = q * 1e-6 / (c[L.AREA_BASE_AO + v] * ar) \
+            out[r, base + OBS_VELOCITY] = q * 1e-6 / (const[L.AREA_BASE_AO + v] * ar) \
                 if ar > 0.0 else math.nan
             if L.NOZZLE_LAW[valve_model] and aux[0, L.AUX_RE + v] > 0.0:
                 x = cache[v, L.CACHE_X]

@@ -1,0 +1,90 @@
+"""Distributions per group of members: box plots (quartiles, 5-95% whiskers, weighted for a
+calibrated table) of mean gradient, Doppler peak velocity, stroke volume and cardiac output."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from popsim.analysis.statistics import member_weights, weighted_quantiles
+from popsim.analysis.summaries import WEIGHT, as_text, grouping
+from popsim.errors import InputError
+from popsim.plots.style import (
+    KNOWN_ORDER, OUTPUT_LABELS, _caption, ok_members, population_caption,
+)
+
+DISTRIBUTION_COLUMNS = ("ao_mean_gradient_mmhg", "ao_peak_velocity_m_s", "stroke_volume_ml",
+                        "cardiac_output_l_min")
+
+
+def _ordered(values) -> list:
+    """Group values in their meaning's order: grades clinically, numbers ascending, the rest
+    alphabetically."""
+    present = set(values)
+    known = [v for v in KNOWN_ORDER if v in present]
+    return known + sorted(present - set(known))
+
+
+def _group_keys(ok: pd.DataFrame, by: str) -> pd.Series:
+    """One group key per member: the area (rounded off float noise), else the value as text."""
+    if by == "area_cm2":
+        if "area_cm2" in ok:
+            return ok.area_cm2.round(6)
+        return ok.grade.astype(str).str.split().str[1].astype(float)  # 'area A' labels
+    return as_text(ok[by])  # a categorical's NaN (no class) empty, as in a text column
+
+
+def _group_axis(by: str) -> str:
+    return {"area_cm2": "aortic opening area [cm²]"}.get(by, by.replace("_", " "))
+
+
+def _tick_labels(order: list) -> tuple[list[str], int]:
+    """Short labels (areas with 3 significant digits), every one while they fit (24), else
+    every k-th; and the rotation."""
+    labels = [f"{v:.3g}" if isinstance(v, (float, np.floating)) else str(v) for v in order]
+    step = math.ceil(len(labels) / 24)
+    labels = [text if i % step == 0 else "" for i, text in enumerate(labels)]
+    numeric = all(isinstance(v, (float, np.floating)) for v in order)
+    rotation = 0 if len(order) <= 6 and max(map(len, labels)) <= 8 else (90 if numeric else 30)
+    return labels, rotation
+
+
+def distributions(frame: pd.DataFrame, by: str | None = None) -> Figure:
+    """Box plots (box: quartiles, whiskers: 5-95%) of mean gradient, Doppler peak velocity,
+    stroke volume and cardiac output per group of members: ``by`` a column; None means
+    per grade for a graded cohort, per opening area for a sweep."""
+    ok = ok_members(frame)
+    if by is None:
+        by = grouping(frame) if "grade" in frame else "area_cm2"
+    if by not in frame and not (by == "area_cm2" and grouping(frame) == "area_cm2"):
+        raise InputError("by", "a column of the results table", by)
+    keys = _group_keys(ok, by)
+    order = _ordered(keys)
+    labels, rotation = _tick_labels(order)
+    fig = Figure(figsize=(10, 7), layout="constrained")
+    for ax, column in zip(fig.subplots(2, 2).flat, DISTRIBUTION_COLUMNS):
+        ax.bxp([box_statistics(ok.loc[keys == g], column) for g in order], showfliers=False)
+        ax.set_xticks(range(1, len(order) + 1), labels, rotation=rotation,
+                      ha="right" if rotation == 30 else "center", fontsize=8)
+        ax.set_xlabel(_group_axis(by))
+        ax.set_ylabel(OUTPUT_LABELS[column])
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(f"Distributions by {_group_axis(by)} (box: quartiles, whiskers: 5-95% of "
+                 "members)", fontsize=10)
+    _caption(fig, population_caption(frame))
+    return fig
+
+
+def box_statistics(members: pd.DataFrame, column: str) -> dict:
+    """A box of ``column``: quartiles, median and 5-95% whiskers, weighted by a calibrated
+    table's weight column."""
+    values = members[column].to_numpy(float)
+    weights = member_weights(members[WEIGHT]) if WEIGHT in members else np.ones(values.size)
+    finite = np.isfinite(values)
+    if not finite.any():
+        return {"med": np.nan, "q1": np.nan, "q3": np.nan, "whislo": np.nan, "whishi": np.nan}
+    q = weighted_quantiles(values[finite], weights[finite], [0.05, 0.25, 0.5, 0.75, 0.95])
+    return {"whislo": q[0], "q1": q[1], "med": q[2], "q3": q[3], "whishi": q[4]}
