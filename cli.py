@@ -105,8 +105,8 @@ def simulate(
     steady_tol: float = option(defaults.STEADY_TOL, help="With --steady: largest "
                                 "beat-to-beat relative change of the summary, in (0, 1).",
                                 panel=SOLVER),
-    max_beats: int = option(100, help="With --steady: beats at most (2 to 10,000).",
-                             panel=SOLVER),
+    max_beats: int = option(defaults.STEADY_MAX_BEATS, help="With --steady: beats at most (2 "
+                            "to 10,000).", panel=SOLVER),
     method: Method = option(defaults.METHOD_NAMES[0], help="tsit5 (adaptive Tsitouras 5/4) "
                              "or rk4 (fixed-step classic Runge-Kutta).", panel=SOLVER),
     dt: Optional[float] = option(None, help="Fixed step of rk4 in s, in (0, 0.1] (default "
@@ -169,7 +169,7 @@ def _check_waveform_target(waveform: Path | None, member: str | None,
          "popsim cohort --n 100000 --grade severe --resume   (continues an interrupted run)")
 def cohort(
     ctx: typer.Context,
-    n: int = option(10_000, help="Members per grade (>= 1).", panel=COHORT),
+    n: int = option(defaults.COHORT_SIZE, help="Members per grade (>= 1).", panel=COHORT),
     grade: Optional[Grade] = option(None, help=GRADE_HELP, panel=COHORT, metavar="GRADE"),
     case: Optional[int] = option(None, help=COHORT_CASE_HELP, panel=COHORT, metavar="1..5"),
     seed: int = option(0, help=SEED_HELP, panel=COHORT),
@@ -203,7 +203,7 @@ def cohort(
     docs/columns.md)."""
     grade_name = None if grade is None else grade.value
     if grade_name is None and case is None:
-        grade_name = "severe"
+        grade_name = defaults.DEFAULT_GRADE
     if out is None:
         out = Path(f"{grade_name}.parquet" if grade_name is not None else f"case-{case}.parquet")
     _run_cohort(ctx, out, n=n, grade=grade_name, case=case)
@@ -220,8 +220,7 @@ def _run_cohort(ctx: typer.Context, out: Path, **members) -> None:
     quiet = ctx.params["quiet"]
     dask = run.on_dask
     try:
-        run.run(quiet=quiet, command=" ".join(["popsim", *sys.argv[1:]]),
-                announce=None if quiet else lambda line: print(line, file=sys.stderr))
+        run.run(quiet=quiet, command=_command_line(), announce=None if quiet else _to_stderr)
     except KeyboardInterrupt:
         say_interrupted(out, "partitions" if dask else "chunks", dask)
     if not quiet:
@@ -597,7 +596,7 @@ def implant(
                          "request: only the missing chunks are computed.", OUTPUT),
     overwrite: bool = overwrite_option(),
     chunk_size: Optional[int] = option(None, help="Pairs of member and prosthesis per saved "
-                                        "chunk (default 250).", panel=OUTPUT),
+                                        f"chunk (default {defaults.CHUNK_SIZE}).", panel=OUTPUT),
     quiet: bool = flag(False, "--quiet", "No progress output.", OUTPUT),
     threads: Optional[int] = option(None, help="Threads (default: all cores).",
                                      panel=SCALE_OUT),

@@ -15,7 +15,6 @@ from popsim.kernels.rhs import rhs
 (OBS_K_CONTRACTION, OBS_K_FRICTION, OBS_K_EXPANSION, OBS_FRICTION_FACTOR,
  OBS_VELOCITY) = range(5)
 N_PER_VALVE = 5
-N_OBSERVABLES = L.N_AUX + N_PER_VALVE * L.N_VALVES
 
 
 @njit(error_model=ERROR_MODEL, cache=True)

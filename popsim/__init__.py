@@ -24,26 +24,18 @@ if not (_pathlib.Path(__file__).parent / "kernels").is_dir() and \
     raise ImportError("popsim is imported from its source tree, which needs an editable "
                       "install: pip install -e .  (or run from another folder)")
 
-# Every function of the API, by the module that defines it: loaded when first used.
-_LAZY = {
-    "simulate": "popsim.patient.simulate", "SimulationResult": "popsim.patient.simulate",
-    "cohort": "popsim.api.runs", "sweep": "popsim.api.runs", "implant": "popsim.api.runs",
-    "CohortRun": "popsim.api.schedule", "read": "popsim.io.read",
-    "analyze": "popsim.api.analysis", "sensitivity": "popsim.api.analysis",
-    "export": "popsim.api.analysis", "parameters": "popsim.api.analysis",
-    "plot": "popsim.api.analysis", "bench": "popsim.api.analysis",
-    "calibrate_population": "popsim.api.calibration",
-    "calibrate_definition": "popsim.api.calibration",
-    "calibrate_patient": "popsim.api.calibration", "whatif": "popsim.api.calibration",
-}
-__all__ = ["InputError", "__version__", *_LAZY]
+# Every function of the _API (popsim.api, which loads them when first used).
+_API = ("CohortRun", "Executor", "SimulationResult", "TrialRun", "analyze", "bench",
+       "calibrate_definition", "calibrate_patient", "calibrate_population", "cohort", "export",
+       "implant", "parameters", "plot", "read", "sensitivity", "simulate", "sweep", "whatif")
+__all__ = ["InputError", "__version__", *_API]
 
 
 def __getattr__(name):
-    if name in _LAZY:
-        return getattr(_importlib.import_module(_LAZY[name]), name)
+    if name in _API:
+        return getattr(_importlib.import_module("popsim.api"), name)
     raise AttributeError(f"module 'popsim' has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted({*globals(), *_LAZY})
+    return sorted({*globals(), *_API})

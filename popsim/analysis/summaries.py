@@ -22,11 +22,10 @@ QUANTITIES = ("ao_mean_gradient_mmhg", "doppler_mean_gradient_mmhg", "ao_peak_gr
 # Shares reported per group besides the quantities: (column, label); a column of strings gives
 # one share per value among the members with a non-empty one.
 SHARES = (("grades_disagree", "grades disagree"), ("flow_gradient_class", "class"))
-STATISTICS = ("n", "median", "q25", "q75", "p05", "p95")
 
 
 def read_results(path: str | Path, columns: list[str] | None = None,
-                 field: str = "RESULTS") -> pd.DataFrame:
+                 field: str = "results") -> pd.DataFrame:
     """A popsim results table (popsim.io.read.read: ordered categories, units in attrs); a
     clear error, naming the argument ``field``, for a missing, unreadable or empty file or a
     missing column."""
@@ -75,13 +74,13 @@ def describe(frame: pd.DataFrame, by: str | None = None,
     A calibrated table's statistics are weighted by its ``weight`` column."""
     missing = [q for q in (*quantities, "status") if q not in frame.columns]
     if missing:
-        raise InputError("RESULTS", f"a popsim results table (column {missing[0]} is missing)")
+        raise InputError("results", f"a popsim results table (column {missing[0]} is missing)")
     by = by or grouping(frame)
     if by not in frame.columns:
         raise InputError("by", "a column of the table", by)
     ok = frame[frame["status"] == "ok"]
     if ok.empty:
-        raise InputError("RESULTS", "a table with members of status ok")
+        raise InputError("results", "a table with members of status ok")
     rows = []
     keys = ok[by].round(6) if by == "area_cm2" else with_empty_group(ok[by])
     groups = dict(list(ok.groupby(keys, sort=True, observed=True)))

@@ -6,10 +6,20 @@
     sweep = popsim.sweep(areas=[0.6, 0.8, 1.0], n=100)      # the same patients at each area
     summary = popsim.analyze(severe)                        # medians, IQRs, shares per grade
     again = popsim.read("severe.parquet")                   # categories and units restored
+
+``popsim`` itself loads these on first use (popsim/__init__.py); importing popsim.api loads
+them all.
 """
 
-from popsim.api.runs import cohort, implant, sweep
+from popsim import _API
+# ruff: noqa: F401 (the names __all__ lists, from the one list in popsim/__init__.py)
+from popsim.api.analysis import analyze, bench, export, parameters, plot, sensitivity
+from popsim.api.calibration import (
+    calibrate_definition, calibrate_patient, calibrate_population, whatif,
+)
+from popsim.api.runs import TrialRun, cohort, implant, sweep
+from popsim.api.schedule import CohortRun, Executor
 from popsim.io.read import read
-from popsim.api.schedule import CohortRun
+from popsim.patient.simulate import SimulationResult, simulate
 
-__all__ = ["CohortRun", "cohort", "implant", "read", "sweep"]
+__all__ = list(_API)  # declared once, where ``import popsim`` finds the names

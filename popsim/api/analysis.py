@@ -19,11 +19,11 @@ from typing import Callable
 
 import pandas as pd
 
+from popsim.api.schedule import say
 from popsim.errors import InputError
-from popsim.model.defaults import DEFAULT_VALVE
+from popsim.model.defaults import DEFAULT_VALVE, PLOT_KINDS
 
 Report = Callable[[str], None] | None
-PLOT_KINDS = ("gradient-area", "distributions", "waveforms", "sobol", "trial", "before-after")
 # the columns each figure of a results table needs
 PLOT_COLUMNS = {
     "gradient-area": ["status", "area_cm2", "ao_mean_gradient_mmhg", "ao_peak_velocity_m_s"],
@@ -52,11 +52,6 @@ def input_paths(*inputs) -> tuple[Path, ...]:
     return tuple(Path(i) for i in inputs if isinstance(i, (str, Path)))
 
 
-def _say(report: Report, text: str) -> None:
-    if report is not None:
-        report(text)
-
-
 def analyze(results, by: str | None = None, *, out: str | Path | None = None,
             overwrite: bool = False, report: Report = None) -> pd.DataFrame:
     """Per grade or area (or ``by`` a column): median, IQR and 5-95% of the gradients,
@@ -76,12 +71,12 @@ def analyze(results, by: str | None = None, *, out: str | Path | None = None,
             raise InputError("by", "left out for a trial, which is reported per prosthesis "
                              "and size", by)
         summary = describe_trial(frame)
-        _say(report, format_trial(summary))
+        say(report, format_trial(summary))
     else:
         summary = describe(frame, by)
-        _say(report, format_table(summary))
+        say(report, format_table(summary))
         for group in unweighted_groups(frame, by):
-            _say(report, f"{group}: no weight (the calibration gave every member weight 0), "
+            say(report, f"{group}: no weight (the calibration gave every member weight 0), "
                  "so no weighted statistic")
     if out is not None:
         write_result_table(summary, out)
@@ -116,7 +111,7 @@ def sensitivity(area: float | None = None, grade: str | None = None, case: int |
                                 tuple(request.sets))
     check_base_samples(samples)
     runs = run_count(problem, samples)
-    _say(announce, f"popsim sensitivity: {where}, valve {request.valve.upper()}, N = {samples} "
+    say(announce, f"popsim sensitivity: {where}, valve {request.valve.upper()}, N = {samples} "
          f"base samples x (D = {problem['num_vars']} parameters + 2) = {runs} runs, seed {seed}")
     shown = Progress(runs, quiet=not progress)
     try:
@@ -126,7 +121,7 @@ def sensitivity(area: float | None = None, grade: str | None = None, case: int |
         shown.close()
     table = describe_indices(indices, problem, request, samples, seed)
     columns = ["output", "parameter", "S1", "S1_conf", "ST", "ST_conf", "low", "high"]
-    _say(report, table[columns].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    say(report, table[columns].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     if out is not None:
         write_result_table(table, out)
     return table
@@ -140,7 +135,7 @@ def sensitivity_request(area, grade, case, valve, spec, sets, seed, device):
     from popsim.model.cases import check_opening_area
     from popsim.virtual_cohort.request import CohortRequest, cohort_settings
     if sum(x is not None for x in (area, grade, case)) != 1:
-        raise InputError("area", "given, or grade or case instead (exactly one)")
+        raise InputError("area", "given, or a grade or a case instead (exactly one)")
     if area is not None:
         check_opening_area(area, "area", "")
     where = f"case {case}"
@@ -176,7 +171,7 @@ def export(results, out: str | Path | None = None, *, overwrite: bool = False,
     table = read_table(results, "results")
     with writing(out):
         write_csv_atomically(table, out)
-    _say(report, f"wrote {out} ({table.num_rows} rows, {table.num_columns} columns)")
+    say(report, f"wrote {out} ({table.num_rows} rows, {table.num_columns} columns)")
     return out
 
 
@@ -264,13 +259,13 @@ def bench(quick: bool = False, *, out: str | Path | None = None, overwrite: bool
         from popsim.io.guard import check_output_path
         out = Path(out)
         check_output_path(out, "out", (".json",), overwrite=overwrite)
-    _say(report, "popsim bench" + (" --quick" if quick else "") + ": 10 beats per member, "
+    say(report, "popsim bench" + (" --quick" if quick else "") + ": 10 beats per member, "
          "compile time excluded (every method runs once first)")
     result = run_benchmark(quick=quick, log=report or (lambda text: None))
-    _say(report, matched_text(result["matched"]))
+    say(report, matched_text(result["matched"]))
     if out is not None:
         from popsim.io.files import atomic_path
         with atomic_path(out) as tmp:
             tmp.write_text(json.dumps(result, indent=1))
-        _say(report, f"wrote {out}")
+        say(report, f"wrote {out}")
     return result

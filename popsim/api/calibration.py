@@ -28,14 +28,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from popsim.calibration.arguments import (
-    call_text, flag, integer, listed, path, path_or_none, python_arguments,
-    real,
+from popsim.api.arguments import (
+    call_text, flag, integer, listed, path, path_or_none, real,
 )
-from popsim.calibration.definition_run import ITERATIONS, SEED
-from popsim.calibration.posterior import STEPS, WALKERS
 from popsim.errors import InputError
-from popsim.model.defaults import ACCEPT_SHARE, DEFAULT_VALVE, POSTERIOR_MEMBERS
+from popsim.model.defaults import (
+    ACCEPT_SHARE, DEFAULT_VALVE, DEFINITION_ITERATIONS, DEFINITION_SEED, POSTERIOR_MEMBERS,
+    POSTERIOR_STEPS, POSTERIOR_WALKERS,
+)
 
 if TYPE_CHECKING:
     from popsim.calibration.definition import Iteration
@@ -96,17 +96,6 @@ class PopulationCalibration:
     report: str              # what popsim calibrate population prints
 
 
-def _shipped_targets() -> dict:
-    from popsim.calibration.targets import shipped_targets
-    return shipped_targets()
-
-
-def _shipped_specs() -> dict:
-    from popsim.cohorts.spec import shipped_specs
-    return shipped_specs()
-
-
-@python_arguments(RESULTS="results")
 def calibrate_population(results, targets=None, *, out=None, figure=None,
                          overwrite: bool = False,
                          command: str | None = None) -> PopulationCalibration:
@@ -123,7 +112,7 @@ def calibrate_population(results, targets=None, *, out=None, figure=None,
 
     given = isinstance(results, pd.DataFrame)
     if not given:
-        path(results, "RESULTS", "a cohort Parquet file's path or a DataFrame")
+        path(results, "results", "a cohort Parquet file's path or a DataFrame")
     chosen = [None] if targets is None else listed(
         targets, "targets", "a targets file, a shipped one's name, or a list of them")
     out = path_or_none(out, "out", "a path ending in .parquet")
@@ -135,7 +124,7 @@ def calibrate_population(results, targets=None, *, out=None, figure=None,
         frame, table = results, _arrow_of(results)
     else:
         from popsim.io.read import read_table
-        table = read_table(results)
+        table = read_table(results, "results")
         frame = table.to_pandas()
     fit = fit_population(frame, target_sets)
     weighted = weighted_table(table, fit, target_sets)
@@ -168,11 +157,9 @@ class DefinitionCalibration:
     iterations: tuple[Iteration, ...]  # one per fit
 
 
-@python_arguments(WIDE="results",
-                   RESULTS="results")
 def calibrate_definition(results, targets, out, *, fit=None,
-                         iterations: int = ITERATIONS, accept: float = ACCEPT_SHARE,
-                         members: int | None = None, seed: int = SEED,
+                         iterations: int = DEFINITION_ITERATIONS, accept: float = ACCEPT_SHARE,
+                         members: int | None = None, seed: int = DEFINITION_SEED,
                          resume: bool = False, couple_body: bool = False,
                          threads: int | None = None, progress: bool = False,
                          overwrite: bool = False,
@@ -189,7 +176,7 @@ def calibrate_definition(results, targets, out, *, fit=None,
     from popsim.calibration.definition_run import DefinitionRun
     from popsim.virtual_cohort.batches import set_threads
 
-    paths = listed(results, "WIDE", "a wide cohort file's path, or a list of them")
+    paths = listed(results, "results", "a wide cohort file's path, or a list of them")
     chosen = listed(targets, "targets", "a targets file, a shipped one's name, or a list of "
                     "them")
     out = path(out, "out", "a path ending in .toml")
@@ -233,17 +220,17 @@ def _patient_text(patient) -> str:
         try:
             return toml_document(patient)
         except TypeError as err:
-            raise InputError("PATIENT", "a patient file's path, or a dict of its tables with "
+            raise InputError("patient", "a patient file's path, or a dict of its tables with "
                              f"TOML's values ({err})") from None
     if not isinstance(patient, (str, Path)):
-        raise InputError("PATIENT", "a patient file's path or a dict of its tables",
+        raise InputError("patient", "a patient file's path or a dict of its tables",
                          type(patient).__name__)
     return read_patient(patient)
 
 
-@python_arguments(PATIENT="patient")
 def calibrate_patient(patient, *, valve: str = DEFAULT_VALVE, spec=None,
-                      walkers: int = WALKERS, steps: int = STEPS,
+                      walkers: int = POSTERIOR_WALKERS,
+                      steps: int = POSTERIOR_STEPS,
                       members: int = POSTERIOR_MEMBERS, seed: int = 0, out=None, figure=None,
                       progress: bool = False, overwrite: bool = False,
                       command: str | None = None) -> PatientCalibration:
@@ -315,13 +302,11 @@ def _areas(areas) -> list[float]:
     values = list(areas) if isinstance(areas, (list, tuple, np.ndarray, pd.Series)) \
         else [areas]
     if len(values) > AREAS_LIMIT:
-        raise InputError("area", f"at most {AREAS_LIMIT} areas", f"{len(values)} areas")
+        raise InputError("areas", f"at most {AREAS_LIMIT} areas", f"{len(values)} areas")
     allowed = "an opening area in cm2, or a sequence of them"
-    return [check_opening_area(real(a, "area", allowed), "area") for a in values]
+    return [check_opening_area(real(a, "areas", allowed), "areas") for a in values]
 
 
-@python_arguments(POSTERIOR="posterior", area="areas",
-                   **{"heart-rate": "heart_rate"})
 def whatif(posterior, *, areas=None, heart_rate: float | None = None,
            contractility: float | None = None, out=None, overwrite: bool = False,
            command: str | None = None) -> pd.DataFrame:
@@ -339,7 +324,7 @@ def whatif(posterior, *, areas=None, heart_rate: float | None = None,
 
     given = isinstance(posterior, pd.DataFrame)
     if not given:
-        path(posterior, "POSTERIOR", "a cohort table's path or a DataFrame")
+        path(posterior, "posterior", "a cohort table's path or a DataFrame")
     out = path_or_none(out, "out", "a path ending in .parquet or .csv")
     overwrite = flag(overwrite, "overwrite")
     if out is not None:
@@ -347,7 +332,7 @@ def whatif(posterior, *, areas=None, heart_rate: float | None = None,
         check_table_target(out, () if given else (posterior,), overwrite)
     scenarios = [Scenario()] + [Scenario(area_cm2=a) for a in _areas(areas)]
     if heart_rate is not None:
-        heart_rate = real(heart_rate, "heart-rate", "in [%g, %g] /min" % HEART_RATE_RANGE)
+        heart_rate = real(heart_rate, "heart_rate", "in [%g, %g] /min" % HEART_RATE_RANGE)
     if contractility is not None:
         contractility = real(contractility, "contractility",
                              "a factor in [%g, %g]" % CONTRACTILITY_RANGE)
@@ -355,7 +340,7 @@ def whatif(posterior, *, areas=None, heart_rate: float | None = None,
         scenarios.append(Scenario(heart_rate_bpm=heart_rate, contractility=contractility))
     for scenario in scenarios:
         scenario.check()
-    predictions = predict(results_frame(posterior, ["status"], field="POSTERIOR"), scenarios)
+    predictions = predict(results_frame(posterior, ["status"], field="posterior"), scenarios)
     if out is not None:
         from popsim.io.outputs import write_result_table
         write_result_table(predictions, out, command or call_text(

@@ -22,7 +22,7 @@ import pandas as pd
 from popsim.api.schedule import MEMBER_OPTIONS, CohortRun, Executor, check_run_output
 from popsim.errors import InputError
 from popsim.io.read import read
-from popsim.model.defaults import CHUNK_SIZE
+from popsim.model.defaults import CHUNK_SIZE, COHORT_SIZE, DEFAULT_GRADE
 from popsim.prosthesis.catalogue import shipped_catalogues
 
 RUN_OPTIONS_TEXT = """Keyword options (popsim.CohortRun's fields): ``valve``, ``seed``, ``spec`` (a
@@ -52,13 +52,13 @@ def with_run_options(function):
 
 
 @with_run_options
-def cohort(n: int = 10_000, grade: str | None = "severe", *, case: int | None = None,
+def cohort(n: int = COHORT_SIZE, grade: str | None = DEFAULT_GRADE, *, case: int | None = None,
            progress: bool = False, **options) -> pd.DataFrame:
     """A virtual cohort at steady state, one row per member (docs/columns.md), as
     ``popsim cohort`` computes it: ``n`` members per grade (``grade`` one of none, mild,
     moderate, severe, critical or all) or of the paper's ``case`` 1..5."""
     return _rows(CohortRun.of(n=n, grade=None if case is not None else grade, case=case,
-                              **options), progress, "cohort.parquet")
+                              **run_options(options)), progress, "cohort.parquet")
 
 
 @with_run_options
@@ -70,8 +70,19 @@ def sweep(areas, n: int = 200, *, progress: bool = False, **options) -> pd.DataF
         areas = tuple(float(a) for a in areas)
     except (TypeError, ValueError):
         raise InputError("areas", "a sequence of opening areas in cm2", areas) from None
-    return _rows(CohortRun.of(n=n, grade=None, areas=areas, **options), progress,
+    return _rows(CohortRun.of(n=n, grade=None, areas=areas, **run_options(options)), progress,
                  "sweep.parquet")
+
+
+def run_options(options: dict) -> dict:
+    """The run's keyword options, without those that say which members run (the function's
+    own arguments say that)."""
+    for name in MEMBER_OPTIONS:
+        if name in options:
+            raise TypeError(f"unexpected keyword argument {name!r} (the members are the "
+                            "function's own arguments: cohort's n, grade and case, sweep's "
+                            "areas and n)")
+    return options
 
 
 def _rows(run: CohortRun, progress: bool, name: str) -> pd.DataFrame:
@@ -118,14 +129,12 @@ class TrialRun(Executor):
         from popsim.progress import Progress
         from popsim.prosthesis.request import load_trial_request
         from popsim.prosthesis.trial import prepare_trial, run_trial
-        from popsim.virtual_cohort.batches import set_threads
 
         if not self.prostheses and not self.catalogues:
             raise InputError("prostheses", "given at least once (" + ", ".join(
                 shipped_catalogues()) + " or a catalogue file)")
         out = check_run_output(self.out if self.out is not None else "")
         self.check("cpu")
-        used = None if self.on_dask else set_threads(self.threads)
         request = load_trial_request(self.cohort, list(self.prostheses), self.seed,
                                      CHUNK_SIZE if self.chunk_size is None else self.chunk_size,
                                      list(self.catalogues))
@@ -133,24 +142,19 @@ class TrialRun(Executor):
         progress = Progress(request.size, quiet=quiet)
         about = (f"popsim implant: {request.n} members x {len(request.prostheses)} prostheses ("
                  + ", ".join(p.name for p in request.prostheses) + f"), seed {self.seed}")
-        try:
-            if not self.on_dask:
-                _say(announce, f"{about}, {used} threads -> {out}")
-                return run_trial(request, out, resume=self.resume, progress=progress,
-                                 command=command, plan=plan)
-            from popsim.cluster.client import describe_cluster
-            with self.dask_client() as client:
-                _say(announce, f"{about}, {describe_cluster(client)} -> {out}")
+
+        def remote(client) -> Path:
+            from popsim.cluster.client import warmed_workers
+            with warmed_workers(client):  # before anything is written
                 return run_trial(request, out, resume=self.resume, progress=progress,
                                  command=command, plan=plan, client=client,
                                  threads=self.threads)
+        try:
+            return self.dispatch(about, out, lambda: run_trial(
+                request, out, resume=self.resume, progress=progress, command=command,
+                plan=plan), remote, announce)
         finally:
             progress.close()
-
-
-def _say(announce, line: str) -> None:
-    if announce is not None:
-        announce(line)
 
 
 def implant(cohort: str | Path, prostheses, *, seed: int = 0, out: str | Path | None = None,

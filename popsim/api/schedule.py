@@ -11,10 +11,11 @@ from typing import Any, Callable, Iterator
 
 from popsim.errors import InputError, did_you_mean
 from popsim.model.defaults import (
-    COHORT_ATOL, COHORT_RTOL, DEFAULT_START, DEFAULT_VALVE, MAX_BEATS, SCHEDULERS, STEADY_TOL,
+    COHORT_ATOL, COHORT_RTOL, COHORT_SIZE, DEFAULT_GRADE, DEFAULT_START, DEFAULT_VALVE,
+    MAX_BEATS, SCHEDULERS, STEADY_TOL,
 )
 from popsim.progress import Progress
-from popsim.virtual_cohort.batches import set_threads
+from popsim.virtual_cohort.batches import check_threads, set_threads
 from popsim.virtual_cohort.request import CohortRequest
 
 
@@ -43,18 +44,38 @@ class Executor:
         return self.name == "dask"
 
     def check(self, device: str) -> None:
-        """The executor's options, before anything is imported, started or contacted."""
+        """The executor's options, before Dask is imported or a cluster started or contacted."""
         from popsim.cluster.client import check_options
         if self.name not in SCHEDULERS:
             raise InputError("scheduler", "one of " + ", ".join(SCHEDULERS), self.name)
+        if self.client is not None and self.name == "local":
+            raise InputError("client", "given only with the dask scheduler (or without "
+                             "scheduler)", type(self.client).__name__)
         if self.client is not None and (self.address is not None or self.workers is not None):
             raise InputError("client", "given without address and workers (the client's "
                              "cluster runs the partitions)")
         if self.client is not None and not hasattr(self.client, "submit"):
             raise InputError("client", "a dask.distributed Client", type(self.client).__name__)
         check_options(self.name, self.address, self.workers, self.threads)
+        if not self.on_dask:
+            check_threads(self.threads)
         if self.on_dask and device != "cpu":
             raise InputError("device", "cpu with the dask scheduler", device)
+
+    def dispatch(self, summary: str, out, local: Callable[[], Path] | None,
+                 remote: Callable[[Any], Path] | None,
+                 announce: Callable[[str], None] | None = None, device: str = "cpu") -> Path:
+        """Run here, ``local()`` on ``threads`` Numba threads, or ``remote(client)`` on the
+        cluster; ``announce`` first receives ``summary``, where it runs and ``out``."""
+        if not self.on_dask:
+            used = set_threads(self.threads)
+            where = "a GPU" if device == "cuda" else f"{used} threads"
+            say(announce, f"{summary}, {where} -> {out}")
+            return local()
+        from popsim.cluster.client import describe_cluster
+        with self.dask_client() as client:
+            say(announce, f"{summary}, {describe_cluster(client)} -> {out}")
+            return remote(client)
 
     @contextmanager
     def dask_client(self) -> Iterator:
@@ -85,34 +106,43 @@ def run_summary(request: CohortRequest) -> str:
             f"{', '.join(groups)}), valve {request.valve.upper()}, seed {request.seed}")
 
 
+def say(announce: Callable[[str], None] | None, line: str) -> None:
+    """Hand ``line`` to ``announce`` where one is given (print, say)."""
+    if announce is not None:
+        announce(line)
+
+
 def run_request(request: CohortRequest, out: Path, executor: Executor | None = None, *,
                 resume: bool = False, overwrite: bool = False,
                 progress: Progress | None = None, command: str | None = None,
-                announce: Callable[[str], None] | None = None, checked: bool = False) -> Path:
-    """Run ``request`` into ``out`` on ``executor``: the output, the executor and the request
-    checked once, then the members sampled, started and integrated chunk by chunk (a Dask
-    run: partition by partition, into a dataset directory). ``resume`` continues an
-    interrupted run of the same request, ``overwrite`` replaces an existing result,
-    ``announce`` receives one line on what runs where before the work starts. Returns
-    ``out``; the rows are the same whichever executor runs them. ``checked``: the output and
-    the executor were checked already (CohortRun.run)."""
+                announce: Callable[[str], None] | None = None) -> Path:
+    """Run ``request`` into ``out`` on ``executor``: the output and the executor checked,
+    then run_checked. ``resume`` continues an interrupted run of the same request,
+    ``overwrite`` replaces an existing result, ``announce`` receives one line on what runs
+    where before the work starts. Returns ``out``; the rows are the same whichever executor
+    runs them."""
     executor = executor or Executor()
-    if not checked:
-        out = check_run_output(out)
-        executor.check(request.settings.device)
-    announce = announce or (lambda line: None)
+    out = check_run_output(out)
+    executor.check(request.settings.device)
+    return run_checked(request, out, executor, resume=resume, overwrite=overwrite,
+                       progress=progress, command=command, announce=announce)
+
+
+def run_checked(request: CohortRequest, out: Path, executor: Executor, *, resume: bool,
+                overwrite: bool, progress: Progress | None, command: str | None,
+                announce: Callable[[str], None] | None) -> Path:
+    """run_request once its output and executor are checked: everything else that can
+    refuse the run (prepare_run), then the members sampled, started and integrated chunk by
+    chunk (on Dask partition by partition, into a dataset directory)."""
     if not executor.on_dask:
         from popsim.virtual_cohort.run import prepare_run, run_plan
-        used = set_threads(executor.threads)
         plan = prepare_run(request, out, resume, overwrite=overwrite)
-        where = "a GPU" if request.settings.device == "cuda" else f"{used} threads"
-        announce(f"{run_summary(request)}, {where} -> {out}")
-        return run_plan(plan, progress, command)
-    from popsim.cluster.client import describe_cluster, prepare_dask_run, run_plan_on_dask
+        return executor.dispatch(run_summary(request), out, lambda: run_plan(
+            plan, progress, command), None, announce, request.settings.device)
+    from popsim.cluster.client import prepare_dask_run, run_plan_on_dask
     plan = prepare_dask_run(request, out, resume, overwrite)
-    with executor.dask_client() as client:
-        announce(f"{run_summary(request)}, {describe_cluster(client)} -> {out}/")
-        return run_plan_on_dask(plan, client, progress, command, executor.threads)
+    return executor.dispatch(run_summary(request), f"{out}/", None, lambda client: (
+        run_plan_on_dask(plan, client, progress, command, executor.threads)), announce)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,8 +153,8 @@ class CohortRun(Executor):
     parameters, solver settings), where it writes them (``out``; ``resume`` an interrupted
     run, ``overwrite`` an existing result) and where it runs (``threads`` here, or a Dask
     cluster: ``client``, ``address``, ``workers``, ``scheduler``; Executor)."""
-    n: int = 10_000
-    grade: str | None = "severe"
+    n: int = COHORT_SIZE
+    grade: str | None = DEFAULT_GRADE
     case: int | None = None
     areas: tuple[float, ...] | None = None
     valve: str = DEFAULT_VALVE
@@ -181,9 +211,9 @@ class CohortRun(Executor):
         request = self.request()
         progress = Progress(request.size, quiet=quiet)
         try:
-            return run_request(request, out, self, resume=self.resume,
+            return run_checked(request, out, self, resume=self.resume,
                                overwrite=self.overwrite, progress=progress, command=command,
-                               announce=announce, checked=True)
+                               announce=announce)
         finally:
             progress.close()
 

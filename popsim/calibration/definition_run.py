@@ -27,7 +27,7 @@ from popsim.errors import InputError, PopsimWarning
 from popsim.io.chunks import file_digest, parts_directory
 from popsim.io.files import atomic_path, load_json
 from popsim.io.guard import OutputLock, check_not_an_input, check_output_path, check_unlocked
-from popsim.model.defaults import ACCEPT_SHARE, DEFINITION_ITERATIONS, DEFINITION_SEED
+from popsim.model.defaults import ACCEPT_SHARE
 from popsim.solver import SolverSettings
 from popsim.progress import Progress
 from popsim.io.read import read
@@ -35,7 +35,6 @@ from popsim.virtual_cohort.run import run_to_parquet
 from popsim.virtual_cohort.request import CohortRequest
 
 MAX_ITERATIONS = 20
-ITERATIONS, SEED = DEFINITION_ITERATIONS, DEFINITION_SEED
 
 
 def fitting_targets(targets: TargetSet) -> TargetSet:
@@ -88,15 +87,15 @@ class WideCohort:
 
     @classmethod
     def read(cls, path: Path) -> "WideCohort":
-        frame = read(path)
+        frame = read(path, "results")
         about = frame.attrs.get("popsim", {})
         fingerprint = (about.get("request") or {}).get("fingerprint") \
             if isinstance(about.get("request"), dict) else None
         if not fingerprint or "cohort_definition" not in about:
-            raise InputError("WIDE", "a popsim cohort file (its request metadata is missing)",
+            raise InputError("results", "a popsim cohort file (its request metadata is missing)",
                              str(path))
         if fingerprint.get("grade") is None:
-            raise InputError("WIDE", "a cohort of grades (not a paper case or a sweep)",
+            raise InputError("results", "a cohort of grades (not a paper case or a sweep)",
                              str(path))
         return cls(Path(path), frame, fingerprint)
 
@@ -149,10 +148,10 @@ class DefinitionRun:
         check_options(iterations, accept, members, seed)
         wides = [WideCohort.read(Path(p)) for p in paths]
         if len({w.definition for w in wides}) > 1:
-            raise InputError("WIDE", "cohorts drawn from one definition")
+            raise InputError("results", "cohorts drawn from one definition")
         valves = sorted({w.fingerprint["valve"] for w in wides})
         if len(valves) > 1:
-            raise InputError("WIDE", "cohorts of one valve model (the definition is fitted "
+            raise InputError("results", "cohorts of one valve model (the definition is fitted "
                              "for one; these are of " + " and ".join(valves) + ")")
         spec = parse_spec(wides[0].definition, "the wide cohort's definition")
         names = fittable(spec) if fit is None else [n.strip() for n in fit.split(",")]
@@ -250,12 +249,8 @@ class DefinitionRun:
                                progress=progress)
             finally:
                 progress.close()
-            frames.append(read(path))
+            frames.append(read(path, "results"))
         return pd.concat(frames, ignore_index=True)
-
-    def execute(self) -> str:
-        """Run the iterations, write the best definition; the summary as text."""
-        return self.iterate().report
 
     def iterate(self) -> "FittedRun":
         """Run the iterations and write the best definition (each step said on standard
@@ -309,7 +304,7 @@ def saved_cohort(path: Path, text: str, n: int) -> pd.DataFrame | None:
     if not path.exists():
         return None
     try:
-        frame = read(path)
+        frame = read(path, "results")
     except InputError as err:
         warnings.warn(f"{path.name} of an earlier run is damaged and is computed again "
                       f"({err.allowed})", PopsimWarning, stacklevel=2)

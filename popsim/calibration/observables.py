@@ -107,7 +107,7 @@ def observed(table: pd.DataFrame, names) -> np.ndarray:
     """The observables ``names`` of every row of a cohort table, [row, observable]."""
     missing = [observable(n).column for n in names if observable(n).column not in table]
     if missing:
-        raise InputError("RESULTS", f"a popsim cohort table (column {missing[0]} is missing)")
+        raise InputError("results", f"a popsim cohort table (column {missing[0]} is missing)")
     return np.column_stack([observable(n).values(table) for n in names])
 
 

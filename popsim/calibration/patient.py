@@ -77,7 +77,7 @@ class Patient:
 
 def read_patient(path) -> str:
     """A patient file's text; InputError where it cannot be read."""
-    return read_text(path, "PATIENT")
+    return read_text(path, "patient")
 
 
 PATIENT_KEYS = ("sex", "height_cm", "weight_kg", "source")
@@ -275,16 +275,3 @@ def log_density(d: ParameterDistribution, sex: int, x: np.ndarray) -> np.ndarray
         else:
             out = -0.5 * ((x - d.mean[sex]) / d.sd[sex]) ** 2
     return np.where(inside, out, -np.inf)
-
-
-# The sampler (calibration/posterior.py) and the posterior's members (calibration/predictive.py)
-# are modules of their own, which import this one; what the command line imports from here
-# is also importable from here, on first use.
-MOVED = {"sample_posterior": "posterior", "posterior_table": "predictive"}
-
-
-def __getattr__(name: str):
-    if name in MOVED:
-        import importlib
-        return getattr(importlib.import_module(f"popsim.calibration.{MOVED[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

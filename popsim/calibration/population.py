@@ -66,7 +66,7 @@ def applicable(table: pd.DataFrame, targets: TargetSet) -> np.ndarray:
     """The rows a targets file describes (its population's sex and grades)."""
     for column, given in (("sex", targets.sex), ("grade", targets.grades)):
         if given is not None and column not in table:
-            raise InputError("RESULTS", f"a popsim cohort table (column {column} is missing)")
+            raise InputError("results", f"a popsim cohort table (column {column} is missing)")
     n = len(table)
     return targets.applies_to(table["sex"] if "sex" in table else np.full(n, ""),
                               table["grade"] if "grade" in table else np.full(n, ""))
@@ -147,12 +147,12 @@ def fit_population(table: pd.DataFrame, targets, extra=None) -> PopulationFit:
     slacks)."""
     target_sets = (targets,) if isinstance(targets, TargetSet) else tuple(targets)
     if "status" not in table:
-        raise InputError("RESULTS", "a popsim cohort table (column status is missing)")
+        raise InputError("results", "a popsim cohort table (column status is missing)")
     names = fitted_observables(target_sets)
     values = observed(table, names)
     usable = (table["status"].astype(str) == "ok").to_numpy() & np.isfinite(values).all(axis=1)
     if usable.sum() < minimum_members(target_sets):
-        raise InputError("RESULTS", f"a cohort with at least {minimum_members(target_sets)} "
+        raise InputError("results", f"a cohort with at least {minimum_members(target_sets)} "
                          "members of status ok and every observable finite", int(usable.sum()))
     moments, slack = _constraints(table, target_sets, usable)
     if extra is not None:

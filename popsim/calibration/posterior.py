@@ -29,7 +29,6 @@ MIN_ACCEPTANCE = 0.01
 # (Foreman-Mackey et al. 2013; emcee's get_autocorr_time, tol=50).
 AUTOCORRELATION_LENGTHS = 50
 MIN_STEPS = 20
-WALKERS, STEPS = POSTERIOR_WALKERS, POSTERIOR_STEPS
 
 
 @dataclass(frozen=True)
@@ -112,7 +111,8 @@ def check_sampler(names, walkers: int, steps: int) -> None:
         raise InputError("steps", f"an integer >= {MIN_STEPS}", steps)
 
 
-def sample_posterior(model: PatientModel, walkers: int = WALKERS, steps: int = STEPS,
+def sample_posterior(model: PatientModel, walkers: int = POSTERIOR_WALKERS,
+                     steps: int = POSTERIOR_STEPS,
                      seed: int = 0, progress=None) -> Posterior:
     """emcee's ensemble on the model's posterior: walkers start from prior draws (their area
     near the measured one where it is measured), the first half of the steps is burn-in."""

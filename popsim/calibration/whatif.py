@@ -51,10 +51,10 @@ class Scenario:
 
     def check(self) -> None:
         if self.area_cm2 is not None:
-            check_opening_area(self.area_cm2, "area")
+            check_opening_area(self.area_cm2, "areas")
         if self.heart_rate_bpm is not None and not (
                 HEART_RATE_RANGE[0] <= self.heart_rate_bpm <= HEART_RATE_RANGE[1]):
-            raise InputError("heart-rate", "in [%g, %g] /min" % HEART_RATE_RANGE,
+            raise InputError("heart_rate", "in [%g, %g] /min" % HEART_RATE_RANGE,
                              self.heart_rate_bpm)
         if self.contractility is not None and not (
                 CONTRACTILITY_RANGE[0] <= self.contractility <= CONTRACTILITY_RANGE[1]):
@@ -65,7 +65,7 @@ class Scenario:
         """The members' parameters with this change (a copy)."""
         params = params.copy()
         if self.area_cm2 is not None:
-            open_to_area(params, self.area_cm2, "area")
+            open_to_area(params, self.area_cm2, "areas")
         if self.heart_rate_bpm is not None:
             old = params[PARAMETER_INDEX["heart_period"]].copy()
             params[PARAMETER_INDEX["heart_period"]] = 60.0 / self.heart_rate_bpm
@@ -81,20 +81,20 @@ def table_members(table: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray, np.nda
     states and the valve model."""
     missing = [n for n in PARAMETER_NAMES if n not in table]
     if missing or "status" not in table:
-        raise InputError("POSTERIOR", f"a popsim cohort table (column "
+        raise InputError("posterior", f"a popsim cohort table (column "
                          f"{(missing or ['status'])[0]} is missing)")
     ok = table[table["status"].astype(str) == "ok"]
     if ok.empty:
-        raise InputError("POSTERIOR", "a table with members of status ok")
+        raise InputError("posterior", "a table with members of status ok")
     models = set(ok["valve_model"].astype(str))
     if len(models) != 1:
-        raise InputError("POSTERIOR", "a table of one valve model", sorted(models))
+        raise InputError("posterior", "a table of one valve model", sorted(models))
     params = ok[list(PARAMETER_NAMES)].to_numpy(float).T.copy()
     for row, vector in zip(ok.index, params.T):  # as simulate --member checks its row
         try:
             check_vector(vector)
         except InputError as err:
-            raise InputError("POSTERIOR", f"rows a cohort could have made (row {row}: {err})"
+            raise InputError("posterior", f"rows a cohort could have made (row {row}: {err})"
                              ) from None
     starts = ok[[initial_state_column(s.name, s.unit) for s in STATES]].to_numpy(float)
     return ok, params, starts, models.pop()
@@ -134,7 +134,7 @@ def predict(table: pd.DataFrame, scenarios: list[Scenario]) -> pd.DataFrame:
         if scenario.heart_rate_bpm is not None:  # the timing law follows the heart rate
             law = apply_timing_law(changed, default_timing(), male, share=share)
             if law.outside.any():
-                raise InputError("heart-rate", "a rate at which the timing law puts the "
+                raise InputError("heart_rate", "a rate at which the timing law puts the "
                                  f"contraction inside the beat {INSIDE_THE_BEAT}; "
                                  f"{law.failure(changed[PARAMETER_INDEX['heart_period']])[1]}",
                                  scenario.heart_rate_bpm)

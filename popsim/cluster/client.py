@@ -16,6 +16,7 @@ import hashlib
 import json
 import logging
 import math
+import numbers
 import os
 import time
 from collections import deque
@@ -49,15 +50,15 @@ def check_options(scheduler: str, address: str | None, workers: int | None,
     if scheduler == "local":
         for name, value in (("address", address), ("workers", workers)):
             if value is not None:
-                raise InputError(name, "given only with --scheduler dask", value)
+                raise InputError(name, "given only with the dask scheduler", value)
         return
     if workers is not None and address is not None:
-        raise InputError("workers", "left out with --address (the cluster's own workers run "
+        raise InputError("workers", "left out with an address (the cluster's own workers run "
                          "the partitions)", workers)
-    if workers is not None and workers < 1:
-        raise InputError("workers", "an integer >= 1", workers)
-    if threads is not None and threads < 1:
-        raise InputError("threads", "an integer >= 1", threads)
+    for name, value in (("workers", workers), ("threads", threads)):
+        if value is not None and not (isinstance(value, numbers.Integral)
+                                      and not isinstance(value, bool) and value >= 1):
+            raise InputError(name, "an integer >= 1", value)
     if address is not None:
         check_address(address)
 
@@ -144,7 +145,7 @@ def task_key_prefix(fingerprint: dict, what: str = "partition") -> str:
 
 
 @contextmanager
-def _warm_workers(client) -> Iterator[None]:
+def warmed_workers(client) -> Iterator[None]:
     """Every worker (and every one that joins during the run) loads the kernel once, before
     its first partition; a cluster whose workers cannot even import popsim is told apart here,
     in one line. The plugin is removed after the run: the scheduler would otherwise hand it to
@@ -193,7 +194,7 @@ def run_plan_on_dask(plan: RunPlan, client, progress: Progress | None = None,
     from popsim.io.guard import OutputLock
     request = plan.request
     # the workers warmed before anything is written: a cluster that cannot run leaves no trace
-    with _warm_workers(client), OutputLock(plan.out, command):
+    with warmed_workers(client), OutputLock(plan.out, command):
         store = DatasetStore(plan.out, request.fingerprint(), plan.resume, keep=plan.keep_parts)
         start_members(request, plan.members, progress)
         _run_partitions(request, plan.members, store, client, progress, command, threads)
@@ -275,7 +276,8 @@ def run_kernels_on_dask(client, request: CohortRequest, tasks: dict, key_prefix:
                         threads: int | None = None) -> Iterator[tuple[int, dict]]:
     """(index, kernel result) of each task {index: (params, starts)} of ``request``'s valve
     model and solver settings, run on the cluster of ``client`` (popsim.cluster.worker
-    run_kernel_task), as each completes; the workers warmed first."""
+    run_kernel_task), as each completes; the caller warms the workers first (warmed_workers),
+    before it writes anything."""
     from popsim.cluster.worker import KernelTask, code_identity, run_kernel_task
     code = code_identity()
 
@@ -285,7 +287,7 @@ def run_kernels_on_dask(client, request: CohortRequest, tasks: dict, key_prefix:
                                                          threads),
                              retries=0, pure=False, key=f"{key_prefix}-{index:06d}")
 
-    with _warm_workers(client), closing(completed_tasks(client, list(tasks), submit)) as done:
+    with closing(completed_tasks(client, list(tasks), submit)) as done:
         for index, (_, result) in done:
             yield index, result
 

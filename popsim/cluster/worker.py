@@ -174,8 +174,9 @@ class LeaveInterruptsToTheClient(WorkerPlugin):
 
 
 def worker_stats() -> dict:
-    """For tests and diagnostics, run with ``client.run``: partitions this worker process
-    ran, and how often the cohort kernel was compiled or loaded from the disk cache."""
+    """For tests and diagnostics, run with ``client.run``: partitions (and trial chunks) this
+    worker process ran, and how often the cohort kernel was compiled or loaded from the disk
+    cache."""
     from popsim.kernels.cohort import simulate_cohort
 
     stats = simulate_cohort.stats

@@ -49,7 +49,7 @@ def default_output(source: Path, tail: str, field: str) -> Path:
     if not source.name:
         source = Path(os.path.abspath(source))
     if not source.name:
-        raise InputError(field, "a file or a dataset directory with a name (give out)",
+        raise InputError(field, "a file or a dataset directory with a name (give an output path)",
                          str(source))
     return source.with_name(source.stem + tail)
 

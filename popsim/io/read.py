@@ -26,7 +26,7 @@ def results_path(path, field: str) -> Path:
     return Path(path)
 
 
-def read_table(path: str | Path, field: str = "RESULTS") -> pa.Table:
+def read_table(path: str | Path, field: str = "path") -> pa.Table:
     """The Arrow table of a popsim file or dataset directory; an InputError naming ``field``
     for a missing or unreadable one."""
     path = check_name_lengths(check_arrow_name(results_path(path, field), field), field)
@@ -113,7 +113,7 @@ def restore_categories(frame: pd.DataFrame) -> pd.DataFrame:
     return frame
 
 
-def read(path: str | Path, field: str = "RESULTS") -> pd.DataFrame:
+def read(path: str | Path, field: str = "path") -> pd.DataFrame:
     """A popsim table as a DataFrame: grade, status, sex, valve_model, the guideline grades
     grade_by_* and flow_gradient_class as ordered categories (also in files that store them
     as text; NaN where a member has no grade or class), ``frame.attrs["units"]``

@@ -3,6 +3,9 @@ imports nothing, so that the command line's options and help need no numba."""
 
 # the valve model a run uses unless told (popsim.model.valve_models lists them)
 DEFAULT_VALVE = "M3"
+# the main job: members per grade, and the grade
+COHORT_SIZE = 10_000
+DEFAULT_GRADE = "severe"
 # the paper's solver settings (popsim simulate's protocol)
 PAPER_RTOL = 1e-4
 PAPER_ATOL = 1e-6
@@ -12,6 +15,9 @@ COHORT_ATOL = 1e-7
 STEADY_TOL = 1e-3
 MAX_BEATS = 30
 MIN_BEATS = 2
+# popsim simulate --steady: beats at most (one patient is cheap: room for the paper's start
+# to settle)
+STEADY_MAX_BEATS = 100
 # the integration methods (kernels/tableaus.py METHODS has their tableaux, in this order)
 METHOD_NAMES = ("tsit5", "rk4")
 START_STRATEGIES = ("fitted", "limit-cycle", "paper")

@@ -145,7 +145,6 @@ SUMMARIES: tuple[Quantity, ...] = (
 )
 SUMMARY_NAMES = _names(SUMMARIES)
 SUMMARY_UNITS = {row.name: row.unit for row in SUMMARIES}
-SUMMARY_DEFINITIONS = {row.name: row.meaning for row in SUMMARIES}
 
 # ---------------------------------------------------------------- a recorded beat
 # The columns of a recorded beat (popsim.simulate(..., waveform=True)), in its order: the time,
@@ -206,4 +205,3 @@ STATUSES: tuple[Status, ...] = (
     Status("negative_volume", "failed",
            "negative chamber volume (a state no circulation can be in)"),
 )
-STATUS_NAMES = _names(STATUSES)

@@ -19,7 +19,7 @@ from popsim.solver import (
 )
 from popsim.model.defaults import (
     COHORT_ATOL, COHORT_RTOL, DEFAULT_VALVE, METHOD_NAMES, MIN_BEATS, PAPER_ATOL, PAPER_RTOL,
-    STEADY_TOL,
+    STEADY_MAX_BEATS, STEADY_TOL,
 )
 from popsim.patient.echo import member_echo
 from popsim.errors import InputError
@@ -32,7 +32,6 @@ from popsim.model.tables import (
     SUMMARY_UNITS, VALVES, WAVEFORM_NAMES, WAVEFORM_UNITS,
 )
 
-STEADY_MAX_BEATS = 100    # one patient is cheap: room for the paper's start to settle
 STATE_UNITS = {row.name: row.unit for row in STATES}
 ECHO_UNITS = {name: unit for name, (unit, _) in ECHO_COLUMNS.items()}
 

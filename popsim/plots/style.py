@@ -20,9 +20,10 @@ from matplotlib.figure import Figure  # noqa: E402
 from popsim.analysis.summaries import WEIGHT, grouping  # noqa: E402
 from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
+from popsim.io.outputs import FIGURE_FORMATS  # noqa: E402
 from popsim.model.clinical import FLOW_GRADIENT_CLASSES  # noqa: E402
 
-FORMATS = (".png", ".svg", ".pdf")
+FORMATS = FIGURE_FORMATS
 DPI = 200
 # Readable names of outputs, with units (axis labels, Sobol panel titles).
 OUTPUT_LABELS = {
@@ -58,7 +59,7 @@ def ok_members(frame: pd.DataFrame) -> pd.DataFrame:
     """The rows with status ok; an error naming the results where there are none to draw."""
     ok = frame[frame.status == "ok"]
     if ok.empty:
-        raise InputError("RESULTS", "a results table with at least one member of status ok "
+        raise InputError("results", "a results table with at least one member of status ok "
                          f"({len(frame)} rows, none ok)")
     return ok
 

@@ -25,10 +25,10 @@ MAX_PAIRED_LINES = 300  # members drawn as before-after lines per panel (all in 
 
 def _families(frame: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
     if not is_trial_table(frame):
-        raise InputError("RESULTS", "a trial table (popsim implant)")
+        raise InputError("results", "a trial table (popsim implant)")
     ok = frame[frame["status"].astype(str) == "ok"]
     if ok.empty:
-        raise InputError("RESULTS", "a trial table with members of status ok")
+        raise InputError("results", "a trial table with members of status ok")
     return [(str(name), rows) for name, rows in ok.groupby("prosthesis", observed=True,
                                                              sort=False)]
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import popsim.cohorts
 from popsim.cohorts.spec import read_text_file
-from popsim.errors import InputError
+from popsim.errors import InputError, MissingInput
 from popsim.model.clinical import PROSTHESIS_KINDS as KINDS
 
 CATALOGUE_DIR = Path(popsim.cohorts.__file__).with_name("prostheses")
@@ -174,7 +174,7 @@ def _sizes(entries, where: str) -> tuple:
     return sizes
 
 
-def load_catalogue(reference: str | Path, field: str = "prosthesis") -> Prosthesis:
+def load_catalogue(reference: str | Path, field: str = "prostheses") -> Prosthesis:
     """A shipped family by name (``sapien3``), or a catalogue file's path (an error names
     ``field``, the option that gave it)."""
     shipped = shipped_catalogues()
@@ -182,8 +182,9 @@ def load_catalogue(reference: str | Path, field: str = "prosthesis") -> Prosthes
         path = shipped[str(reference)]
     else:
         path = Path(reference)
+        refusal = MissingInput if path.suffix == ".toml" and not path.exists() else InputError
         if path.suffix != ".toml" or not path.is_file():
-            raise InputError(field, "a shipped family (" + ", ".join(shipped)
+            raise refusal(field, "a shipped family (" + ", ".join(shipped)
                              + ") or a readable catalogue .toml file", str(reference))
     text = read_text_file(path, field, "a readable catalogue file")
     return parse_catalogue(text, path.stem, f"catalogue {path.name}")

@@ -46,6 +46,7 @@ class TrialPlan:
     status: np.ndarray         # the trial status of a pair that does not run, else ""
     detail: np.ndarray
     columns: dict[str, np.ndarray]   # the trial's own columns (trial_columns)
+    keep_parts: bool = False   # an interrupted trial's OUT.parts/ is resumed (prepare_trial)
 
 
 def source_arrays(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -58,7 +59,7 @@ def source_arrays(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarr
         try:
             check_vector(params[:, row])
         except InputError as err:
-            raise InputError("COHORT", f"rows a cohort could have made (row {row}: {err})"
+            raise InputError("cohort", f"rows a cohort could have made (row {row}: {err})"
                              ) from None
     return params, starts, pre_ok
 

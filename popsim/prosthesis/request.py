@@ -42,21 +42,21 @@ class SourceCohort:
 
     @classmethod
     def read(cls, path: Path) -> "SourceCohort":
-        frame = read(path, "COHORT")
+        frame = read(path, "cohort")
         about = frame.attrs.get("popsim", {})
         request = about.get("request")
         fingerprint = request.get("fingerprint") if isinstance(request, dict) else None
         if not isinstance(fingerprint, dict) or "cohort_definition" not in about:
-            raise InputError("COHORT", "a popsim cohort file (its request metadata is missing)",
+            raise InputError("cohort", "a popsim cohort file (its request metadata is missing)",
                              str(path))
         if "trial" in fingerprint:
-            raise InputError("COHORT", "a cohort file, not a trial's", str(path))
+            raise InputError("cohort", "a cohort file, not a trial's", str(path))
         missing = [name for name in NEEDED if name not in frame]
         if missing:
-            raise InputError("COHORT", f"a popsim cohort table with body size (column "
+            raise InputError("cohort", f"a popsim cohort table with body size (column "
                              f"{missing[0]} is missing, {len(missing)} in all)", str(path))
         if frame.empty:
-            raise InputError("COHORT", "a table with members", str(path))
+            raise InputError("cohort", "a table with members", str(path))
         return cls(Path(path), frame, fingerprint, source_request(frame, fingerprint, path),
                    source_digest(frame))
 
@@ -72,7 +72,7 @@ def source_request(frame: pd.DataFrame, f: dict, path) -> CohortRequest:
             max_beats=f["max_beats"], start=f["start"], chunk_size=f["chunk_size"],
             areas=None if f.get("areas") is None else tuple(f["areas"]))
     except (KeyError, TypeError) as err:
-        raise InputError("COHORT", f"a cohort file whose request is complete ({err!r} in "
+        raise InputError("cohort", f"a cohort file whose request is complete ({err!r} in "
                          "popsim.request)", str(path)) from None
 
 

@@ -15,6 +15,7 @@ the pairs, chunk by chunk.
 from __future__ import annotations
 
 from contextlib import closing
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from popsim.prosthesis.request import TrialRequest
 from popsim.prosthesis.rows import trial_metadata, trial_table
 from popsim.solver import run_cohort
 from popsim.virtual_cohort.request import CohortRequest
+from popsim.virtual_cohort.run import chunk_bounds
 from popsim.virtual_cohort.starts import fitted_starts
 
 
@@ -79,11 +81,6 @@ def chunk_results(request: TrialRequest, plan: TrialPlan, bounds, pending: list[
                 yield index, chunk_result(hi - lo, running_pairs(plan, lo, hi), result)
 
 
-def trial_bounds(request: TrialRequest) -> list[tuple[int, int]]:
-    return [(lo, min(lo + request.chunk_size, request.size))
-            for lo in range(0, request.size, request.chunk_size)]
-
-
 def start_trial(request: TrialRequest, cohort: CohortRequest, plan: TrialPlan,
                 progress: Progress) -> None:
     """Each prosthesis' post-implant starts, in place: the pre-implant starts conformed to the
@@ -110,8 +107,8 @@ def prepare_trial(request: TrialRequest, out: Path, resume: bool,
     check_not_an_input(out, (request.source.path,))
     check_parquet_target(out, beside=RUN_SIBLINGS, overwrite=overwrite or resume)
     check_unlocked(out)
-    ChunkStore.check(out, request.fingerprint(), resume)
-    return plan_trial(request)
+    keep = ChunkStore.check(out, request.fingerprint(), resume)
+    return replace(plan_trial(request), keep_parts=keep)
 
 
 def run_trial(request: TrialRequest, out: Path, resume: bool = False,
@@ -120,15 +117,16 @@ def run_trial(request: TrialRequest, out: Path, resume: bool = False,
               threads: int | None = None) -> Path:
     """Run every pair not yet saved, chunk by chunk, and write ``out`` (resumable as a
     cohort is: popsim.virtual_cohort.run; an existing ``out`` replaced only with
-    ``overwrite``). With a Dask ``client`` the chunks' members run on its cluster (``threads``
-    Numba threads a task) and this process writes the file; the rows are the same."""
+    ``overwrite``). With a Dask ``client`` (its workers warmed: popsim.cluster.client
+    warmed_workers) the chunks' members run on its cluster (``threads`` Numba threads a task)
+    and this process writes the file; the rows are the same."""
     out = Path(out)
     if plan is None:
         plan = prepare_trial(request, out, resume, overwrite)
     cohort = request.source.cohort
     with OutputLock(out, command):
-        store = ChunkStore(out, request.fingerprint(), resume)
-        bounds = trial_bounds(request)
+        store = ChunkStore(out, request.fingerprint(), resume, keep=plan.keep_parts)
+        bounds = chunk_bounds(request)
         done = store.done(bounds)
         progress = progress or Progress(request.size, quiet=True)
         start_trial(request, cohort, plan, progress)

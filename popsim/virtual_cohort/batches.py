@@ -47,12 +47,17 @@ def progress_batch() -> int:
     return max(CHUNK_SIZE, 64 * numba.get_num_threads())
 
 
+def check_threads(threads: int | None) -> None:
+    """Numba threads for the kernels: None (as they are) or an integer in [1, the cores]."""
+    limit = numba.config.NUMBA_NUM_THREADS
+    if threads is not None and not (is_integer(threads) and 1 <= threads <= limit):
+        raise InputError("threads", f"an integer in [1, {limit}]", threads)
+
+
 def set_threads(threads: int | None) -> int:
     """Numba's threads for this thread's kernels (None: as they are); returns the count."""
-    limit = numba.config.NUMBA_NUM_THREADS
+    check_threads(threads)
     if threads is None:
         return numba.get_num_threads()
-    if not (is_integer(threads) and 1 <= threads <= limit):
-        raise InputError("threads", f"an integer in [1, {limit}]", threads)
     numba.set_num_threads(threads)
     return threads

@@ -19,7 +19,8 @@ from popsim.model.cases import OPENING_PARAMETERS, check_case, check_opening_are
 from popsim.model.valve_models import valve_model_code
 from popsim.model.parameters import PARAMETERS, unknown_parameter
 from popsim.model.defaults import (
-    CHUNK_SIZE, COHORT_ATOL, COHORT_RTOL, CUDA_CHUNK_SIZE, DEFAULT_START, DEFAULT_VALVE,
+    CHUNK_SIZE, COHORT_ATOL, COHORT_RTOL, COHORT_SIZE, CUDA_CHUNK_SIZE, DEFAULT_GRADE,
+    DEFAULT_START, DEFAULT_VALVE,
     MAX_BEATS, MIN_BEATS, START_STRATEGIES, STEADY_TOL,
 )
 
@@ -37,8 +38,8 @@ def cohort_settings(device: str = "cpu") -> SolverSettings:
 
 @dataclass(frozen=True)
 class CohortRequest:
-    n: int = 10_000
-    grade: str | None = "severe"
+    n: int = COHORT_SIZE
+    grade: str | None = DEFAULT_GRADE
     case: int | None = None
     valve: str = DEFAULT_VALVE
     seed: int = 0
@@ -148,6 +149,9 @@ class CohortRequest:
             "steady_tol": self.steady_tol, "min_beats": self.min_beats,
             "max_beats": self.max_beats, "start": self.start, "chunk_size": self.chunk_size,
             "areas": None if self.areas is None else list(self.areas),
+            # a sweep's grade column holds the grade of each area (not 'area A' labels):
+            # chunks of a sweep interrupted before that are not resumed into its rows
+            **({} if self.areas is None else {"sweep_grade": "grade_of_area"}),
         }
 
 

@@ -26,8 +26,9 @@ class RunPlan:
     keep_parts: bool
 
 
-def chunk_bounds(request: CohortRequest) -> list[tuple[int, int]]:
-    """(first, past-last) member of every chunk (or Dask partition)."""
+def chunk_bounds(request) -> list[tuple[int, int]]:
+    """(first, past-last) member of every chunk (or Dask partition) of a request of
+    ``size`` members in chunks of ``chunk_size`` (a cohort's or a trial's)."""
     return [(lo, min(lo + request.chunk_size, request.size))
             for lo in range(0, request.size, request.chunk_size)]
 

@@ -26,7 +26,7 @@ class Members:
     """The sampled cohort, struct of arrays: params[parameter, member]."""
     params: np.ndarray
     starts: np.ndarray            # [member, state]
-    group: np.ndarray             # grade name or "case N" per member
+    group: np.ndarray             # grade name, "case N" or a sweep's "area A" per member
     male: np.ndarray
     member_id: np.ndarray
     body: dict[str, np.ndarray]   # popsim.model.body.BODY_SIZE_NAMES -> one value per member
@@ -78,7 +78,7 @@ def set_activation_timing(params: np.ndarray, timing: ActivationTiming, male,
     if "heart_period" in sets:
         raise InputError("heart_period", "a period at which the cohort definition's timing "
                          f"law puts the contraction inside the beat {INSIDE_THE_BEAT}; "
-                         f"{at}; --set t1_fraction and t2_fraction as well to fix the "
+                         f"{at}; set t1_fraction and t2_fraction as well to fix the "
                          "timing by hand", float(period[worst]))
     raise InputError("timing", "a law that puts the contraction inside the beat "
                      f"{INSIDE_THE_BEAT} for every member; {at}")

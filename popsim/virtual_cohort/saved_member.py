@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 
 from popsim.model.body import BODY_SIZE_NAMES
 from popsim.solver import BEATS_LIMIT, SolverSettings, run_member_with_waveform
-from popsim.errors import InputError
+from popsim.errors import InputError, MissingInput
 from popsim.model.cases import VALVE_MODELS
 from popsim.io.columns import NOT_RUN, NOT_SIZED, initial_state_column
 from popsim.io.files import PARTS_PATTERN, REQUEST_KEY, load_json
@@ -38,6 +38,9 @@ def read_member(reference: str) -> tuple[dict, dict]:
     except ValueError:
         raise InputError("member", "FILE.parquet:ROW with ROW an integer", reference) from None
     check_name_lengths(Path(path), "member")
+    if not Path(path).exists():
+        raise MissingInput("member", "FILE.parquet:ROW of an existing popsim cohort file",
+                           reference)
     files = sorted(Path(path).glob(PARTS_PATTERN)) if Path(path).is_dir() else [Path(path)]
     if not files:
         raise InputError("member", "a popsim cohort file or dataset directory", path)

@@ -316,7 +316,7 @@ def test_whatif_names_the_bad_argument(wide, tmp_path, arguments, field):
 
 def test_the_command_line_names_its_own_options_from_the_python_names(wide, tmp_path):
     """The functions name Python's arguments; the command line that calls them says its own
-    options and arguments for them (cli._field_name)."""
+    options and arguments for them (popsim.console.field_name)."""
     import typer
 
     from popsim import cli, console

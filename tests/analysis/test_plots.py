@@ -172,7 +172,7 @@ def test_gradient_area_labels_thresholds_and_colour_classes(graded_with_gap):
 def test_no_member_ok_is_an_error_naming_the_results(sweep):
     with pytest.raises(InputError) as refused:
         plots.gradient_vs_area(sweep.assign(status="failed"))
-    assert refused.value.field == "RESULTS"
+    assert refused.value.field == "results"
 
 
 # --- captions ------------------------------------------------------------------------------------

@@ -1,11 +1,9 @@
-"""The Python functions' arguments (popsim.api.calibration): each checked before any work, an
-InputError naming the argument as Python calls it and what it allows (a missing input file a
-MissingInput, a FileNotFoundError too); the command line names its own options from these
-(cli._field_name)."""
+"""The Python functions' arguments: each checked before any work, an InputError naming the
+argument as Python calls it and what it allows; the command line says its own option or
+argument for that name (popsim.console.field_name)."""
 
 from __future__ import annotations
 
-import functools
 import math
 import numbers
 from pathlib import Path
@@ -14,22 +12,6 @@ import numpy as np
 import pandas as pd
 
 from popsim.errors import InputError
-
-def python_arguments(**fields: str):
-    """The function's errors in Python's words: an InputError naming a field the library
-    names otherwise (``fields``: field -> argument, e.g. RESULTS -> results) names the
-    argument instead (of the same class, so that a missing file stays a FileNotFoundError)."""
-    def decorate(function):
-        @functools.wraps(function)
-        def call(*args, **kwargs):
-            try:
-                return function(*args, **kwargs)
-            except InputError as err:
-                if err.field not in fields:
-                    raise
-                raise type(err)(fields[err.field], err.allowed, err.got) from None
-        return call
-    return decorate
 
 
 def integer(value, name: str, low: int | None = None) -> int:
