@@ -16,7 +16,7 @@ labels, colours, ``save``, captions), gradient_area (``gradient_vs_area``), grou
 from __future__ import annotations
 
 from popsim.plots.style import (  # noqa: F401
-    DPI, FORMATS, KNOWN_ORDER, OUTPUT_LABELS, THRESHOLD_COLOR, _caption, _is_sweep, _seed,
+    DPI, FORMATS, KNOWN_ORDER, OUTPUT_LABELS, THRESHOLD_COLOR, _caption, _areas_repeat, _seed,
     ok_members, population_caption, save,
 )
 from popsim.plots.gradient_area import (  # noqa: F401

@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from popsim.analysis.summaries import WEIGHT, as_text
 from popsim.patient.echo import THRESHOLDS
 from popsim.plots.style import (
-    KNOWN_ORDER, THRESHOLD_COLOR, _caption, _is_sweep, ok_members, population_caption,
+    KNOWN_ORDER, THRESHOLD_COLOR, _caption, _areas_repeat, ok_members, population_caption,
 )
 
 AREA_LABEL = "aortic opening area A_base Ar_max [cm²]"
@@ -119,7 +119,7 @@ def gradient_vs_area(frame: pd.DataFrame, title: str = "",
     guideline thresholds. A sweep gets them per distinct area; a graded cohort (an area per
     member) as running values over members sorted by area, only where there are members."""
     ok = ok_members(frame)
-    band = _sweep_band if _is_sweep(frame) else _continuous_band
+    band = _sweep_band if _areas_repeat(frame) else _continuous_band
     marker = "o" if band is _sweep_band else None
     fig = Figure(figsize=(11, 4.5), layout="constrained")
     axes = fig.subplots(1, 2)

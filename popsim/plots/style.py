@@ -94,8 +94,10 @@ def _caption(fig: Figure, text: str) -> None:
     fig.text(0.5, 0.0, text, ha="center", va="top", fontsize=8, color="0.25", gid="caption")
 
 
-def _is_sweep(frame: pd.DataFrame) -> bool:
-    """A sweep gives each opening area to all its members, so areas repeat; a graded cohort
-    draws one area per member. A sweep of n=1 is known from its table (is_sweep)."""
+def _areas_repeat(frame: pd.DataFrame) -> bool:
+    """Whether the members stand at a few opening areas each shared by many (a sweep, or a
+    paper case's cohort), so that the band is drawn per area, not as a running window over
+    areas drawn one per member; a sweep of one patient is known from its table
+    (popsim.analysis.summaries.is_sweep)."""
     counts = frame["area_cm2"].dropna().round(6).value_counts()
     return (not counts.empty and counts.median() >= 2) or grouping(frame) == "area_cm2"
