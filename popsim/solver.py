@@ -2,7 +2,7 @@
 integrated through run_cohort, launch_cohort or run_member_with_waveform here (popsim's
 simulate, the cohort runner, calibration and the Dask worker call these). The kernels'
 smaller pieces are called directly where they are the subject: the waveform observer by
-popsim.patient.simulate, the right-hand side by popsim.bench's reference solvers."""
+popsim.patient.simulate, the right-hand side by popsim.baselines's reference solvers."""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from popsim.kernels import layout as L
 from rosenbrock import rosenbrock_beats, tableau_args  # research/rosenbrock.py, beside this
-from popsim.bench.comparison import state_error
+from popsim.baselines.comparison import state_error
 from popsim.solver import SolverSettings, run_cohort
 from popsim.model.cases import set_case_opening
 from popsim.model.parameters import default_vector

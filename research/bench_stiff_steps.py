@@ -10,7 +10,7 @@ leaflet stops (the two linearly implicit steps have a Jacobian of the orifice fl
 
 Members: the paper's cases 1, 3 and 5 and ``--members`` members of the default severe cohort
 (seed 1, their parameters under M1), each 10 beats from the paper's start over a ladder of
-tolerances (atol = rtol / 100). Error: popsim.bench.comparison.state_error of the final state
+tolerances (atol = rtol / 100). Error: popsim.baselines.comparison.state_error of the final state
 against Tsit5 at rtol 1e-10 (for the cohort, the median over its members). Time: the median of
 3 runs for a case, one run of all members for the cohort; compile apart. "Time at matched
 error" interpolates each method's log time against its log error. RKC runs twice: with its
@@ -31,7 +31,7 @@ import numpy as np
 from bench_rosenbrock import case_vector, matched_time, rosenbrock_run  # beside
 from rkc import rkc_beats  # research/rkc.py, beside this
 from rodas import rodas_beats, tableau_args as rodas_args  # research/rodas.py
-from popsim.bench.comparison import state_error
+from popsim.baselines.comparison import state_error
 from popsim.solver import SolverSettings, run_cohort
 from popsim.kernels import layout as L
 from popsim.virtual_cohort.request import CohortRequest

@@ -21,9 +21,9 @@ import numpy as np
 
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants_py
-from popsim.bench.scipy_solver import rhs_vector
-from popsim.bench.comparison import popsim_final_state, state_error, time_popsim
-from popsim.bench.scipy_solver import scipy_member
+from popsim.baselines.scipy_solver import rhs_vector
+from popsim.baselines.comparison import popsim_final_state, state_error, time_popsim
+from popsim.baselines.scipy_solver import scipy_member
 from popsim.solver import SolverSettings, run_member_with_waveform
 from popsim.model.cases import patient_vector
 

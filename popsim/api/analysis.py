@@ -250,7 +250,7 @@ def bench(quick: bool = False, *, out: str | Path | None = None, overwrite: bool
     import importlib.util
     import json
 
-    from popsim.bench.comparison import matched_text, run_benchmark
+    from popsim.baselines.comparison import matched_text, run_benchmark
     from popsim.errors import RunFailed
     if importlib.util.find_spec("scipy") is None:
         raise RunFailed("popsim bench compares popsim with scipy's solve_ivp, and scipy is not "

@@ -4,8 +4,8 @@ right-hand side and stops as events reaches popsim's state, and the matched-accu
 import pytest
 
 from popsim.kernels import layout as L
-from popsim.bench.comparison import matched_accuracy, popsim_final_state, state_error
-from popsim.bench.scipy_solver import scipy_member
+from popsim.baselines.comparison import matched_accuracy, popsim_final_state, state_error
+from popsim.baselines.scipy_solver import scipy_member
 from popsim.model.cases import patient_vector
 
 
@@ -46,8 +46,8 @@ def test_numbalsoda_callback_is_popsims_right_hand_side():
     import numpy as np
 
     from popsim.kernels.constants import member_constants_py
-    from popsim.bench.numbalsoda_solver import CALLS, orifice_model_rhs, pack_data
-    from popsim.bench.scipy_solver import rhs_vector
+    from popsim.baselines.numbalsoda_solver import CALLS, orifice_model_rhs, pack_data
+    from popsim.baselines.scipy_solver import rhs_vector
     from popsim.kernels.integrate import initial_state
 
     p = patient_vector(3)
@@ -69,7 +69,7 @@ def test_numbalsoda_callback_is_popsims_right_hand_side():
 
 def test_numbalsoda_reaches_popsims_state_where_it_installs():
     pytest.importorskip("numbalsoda")
-    from popsim.bench.numbalsoda_solver import numbalsoda_member
+    from popsim.baselines.numbalsoda_solver import numbalsoda_member
 
     vector = patient_vector(3)
     reference = popsim_final_state(vector, L.M1, 1e-10)

@@ -135,3 +135,25 @@ def test_a_cohort_request_passes_each_check_once(monkeypatch, tmp_path):
     popsim.cohort(n=2, grade="severe", valve="M1", max_beats=4, start="paper",
                   out=tmp_path / "c.parquet")
     assert calls == {"output": 1, "executor": 1, "request": 1, "store": 1}
+
+
+def test_bench_from_python_reports_and_writes_json_only_when_asked(monkeypatch, tmp_path):
+    """popsim.bench's wiring (the benchmark itself is measured by benchmarks/, not here): the
+    report lines, the JSON written only where out is given, an existing one kept without
+    overwrite."""
+    import json
+
+    from popsim.baselines import comparison
+    result = {"matched": [{"valve": "M1", "case": 1, "method": "scipy RK45", "ratio": None,
+                           "popsim_error": 1e-6}], "rows": []}
+    monkeypatch.setattr(comparison, "run_benchmark", lambda quick, log: result)
+    lines = []
+    assert popsim.bench(quick=True, report=lines.append) == result
+    assert lines[0].startswith("popsim bench --quick") and "never as accurate" in lines[1]
+    assert list(tmp_path.iterdir()) == []
+    out = tmp_path / "bench.json"
+    popsim.bench(out=out)
+    assert json.loads(out.read_text()) == result
+    with pytest.raises(InputError) as refused:
+        popsim.bench(out=out)
+    assert refused.value.field == "out"

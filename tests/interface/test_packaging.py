@@ -35,7 +35,7 @@ def test_the_wheel_installs_one_top_level_package(wheel):
     for needed in ("popsim/cli.py", "popsim/__main__.py", "popsim/virtual_cohort/request.py",
                    "popsim/kernels/rhs.py", "popsim/kernels/layout.py",
                    "popsim/cohorts/adult_aortic_stenosis.toml", "popsim/cohorts/spec.py",
-                   "popsim/bench/comparison.py", "popsim/model/tables.py",
+                   "popsim/baselines/comparison.py", "popsim/model/tables.py",
                    "popsim/model/valve_models.py", "popsim/api/schedule.py",
                    "popsim/io/guard.py", "popsim/analysis/sobol.py", "popsim/_version.py",
                    "popsim/calibration/patient.py",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from helpers import ROOT
 
-from popsim.bench.comparison import state_error
+from popsim.baselines.comparison import state_error
 from popsim.solver import SolverSettings, run_cohort
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants

@@ -8,7 +8,7 @@ import pytest
 from helpers import ROOT
 
 from popsim.kernels import layout as L
-from popsim.bench.comparison import state_error
+from popsim.baselines.comparison import state_error
 from popsim.solver import SolverSettings, run_member_with_waveform
 from popsim.model.parameters import default_vector
 

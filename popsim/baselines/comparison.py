@@ -5,8 +5,9 @@ ladder of tolerances: the error of the state at the end of 10 beats against a ti
 (popsim at rtol 1e-10), the time per member, right-hand-side evaluations and steps. Methods:
 popsim's Tsit5 kernel on one thread and over 2 threads (a cohort of copies), and
 scipy.integrate.solve_ivp RK45 and LSODA driving the same right-hand side compiled with Numba
-(popsim/bench/scipy_solver.py), the leaflet stops as terminal events with restarts, restarting at
-the beat ends and activation kinks too. Compile time is kept out (every method runs once first).
+(popsim/baselines/scipy_solver.py), the leaflet stops as terminal events with restarts,
+restarting at the beat ends and activation kinks too. Compile time is kept out (every method
+runs once first).
 
 Error: RMS over the 14 circulation states of (y - y_ref) / max(|y_ref|, 1), at t = 10 beats.
 Matched accuracy: for a competitor, the cheapest of its runs whose error is at most popsim's at
@@ -22,9 +23,9 @@ import time
 import numba
 import numpy as np
 
-from popsim.bench.numbalsoda_solver import numbalsoda_available, numbalsoda_member
-from popsim.bench import BEATS
-from popsim.bench.scipy_solver import scipy_member
+from popsim.baselines.numbalsoda_solver import numbalsoda_available, numbalsoda_member
+from popsim.baselines import BEATS
+from popsim.baselines.scipy_solver import scipy_member
 from popsim.solver import SolverSettings, run_cohort, run_member_with_waveform
 from popsim.kernels import layout as L
 from popsim.model.cases import patient_vector

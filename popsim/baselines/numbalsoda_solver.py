@@ -10,7 +10,7 @@ and the leaflet stops of models 2 and 3 are events.
 import numpy as np
 from numba import carray, cfunc, types
 
-from popsim.bench import BEATS
+from popsim.baselines import BEATS
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants_py
 from popsim.kernels.integrate import beat_breakpoints, initial_state

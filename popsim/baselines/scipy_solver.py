@@ -9,7 +9,7 @@ dependency of popsim: ``pip install scipy``).
 import numpy as np
 from numba import njit
 
-from popsim.bench import BEATS
+from popsim.baselines import BEATS
 from popsim.kernels import layout as L
 from popsim.kernels.constants import member_constants_py
 from popsim.kernels.events import RELEASE_HYSTERESIS, initial_holds
