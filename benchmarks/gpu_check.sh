@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The GPU check of issue 17 on a fresh machine with an NVIDIA GPU whose image has numba,
+# The GPU check (docs/performance.md, "GPU") on a fresh machine with an NVIDIA GPU whose image has numba,
 # numba-cuda, numpy, pandas, pyarrow, typer and rich: popsim from this checkout (laid out as its
 # wheel installs it, nothing built or downloaded), then benchmarks/gpu_check.py.
 #

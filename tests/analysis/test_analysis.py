@@ -116,7 +116,7 @@ def test_sobol_pipeline_recovers_the_ishigami_indices():
 
 def test_sobol_indices_are_the_same_twice_at_the_default_seed():
     """Seed 0, the default, gives the same table twice, confidence intervals included (SALib
-    leaves its bootstrap unseeded for a seed of 0; issue 27, row 7)."""
+    leaves its bootstrap unseeded for a seed of 0)."""
     problem = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[-math.pi, math.pi]] * 3}
     first, second = (sobol_indices(problem, lambda x: {"y": Ishigami.evaluate(x)}, 256, seed=0)
                      for _ in range(2))

@@ -374,7 +374,7 @@ def popsim_spec(name):
 def test_a_chain_that_never_moves_is_a_failure_not_a_posterior():
     """A likelihood no proposal can improve on (the walkers' starts the only points of finite
     density, as with an sd of 1e-300): RunFailed, not the starts written as a posterior
-    (issue 27, row 9)."""
+   ."""
     from types import SimpleNamespace
 
     from popsim.errors import RunFailed
@@ -395,8 +395,8 @@ def test_a_chain_that_never_moves_is_a_failure_not_a_posterior():
 
 
 def test_grade_of_area_names_every_area():
-    """Above the mild band is no stenosis, below the critical band still critical (issue 28:
-    areas of 2.0 cm2 and above were labelled mild)."""
+    """Above the mild band is no stenosis (not mild), below the critical band still
+    critical."""
     from popsim.cohorts.grades import grade_of_area
     areas = np.array([0.2, 0.3, 0.59, 0.6, 0.99, 1.0, 1.49, 1.5, 1.99, 2.0, 3.5])
     assert grade_of_area(areas).tolist() == [

@@ -246,7 +246,7 @@ def test_analyze_writes_csv_when_asked(tmp_path, graded):
 
 
 def test_numpy_integers_are_integers(tmp_path):
-    """n, seed and chunk_size as numpy integers (issue 27, row 14): accepted, and the file is
+    """n, seed and chunk_size as numpy integers: accepted, and the file is
     the one plain integers give."""
     out = tmp_path / "x.parquet"
     frame = popsim.cohort(n=np.int64(4), grade="severe", valve="M1", seed=np.int32(2),

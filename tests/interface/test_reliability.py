@@ -331,7 +331,7 @@ def test_relative_to_must_name_a_parameter():
 @pytest.mark.parametrize("areas", ["0.6,0.6", "0.6:0.6:3", "0.8,1.0,0.8"])
 def test_a_sweep_with_an_area_twice_is_refused(tmp_path, areas):
     """Each area is a group named by it: an area given twice is refused in one line, before
-    anything is written (issue 27, row 5)."""
+    anything is written."""
     line = refused(tmp_path, "sweep", "--areas", areas, "--n", "4")
     assert "--areas" in line and "given twice" in line
     with pytest.raises(InputError, match="given twice"):
@@ -340,7 +340,7 @@ def test_a_sweep_with_an_area_twice_is_refused(tmp_path, areas):
 
 def test_the_kernel_cache_needs_no_home_directory(monkeypatch, tmp_path):
     """No HOME and a user without a home directory: the cache goes to XDG_CACHE_HOME when set,
-    else to the temporary folder (issue 27, row 8)."""
+    else to the temporary folder."""
     import pathlib
 
     import popsim.kernels as kernels
@@ -388,7 +388,7 @@ source = "a test"
 ])
 def test_an_output_that_is_an_input_is_refused(tmp_path, small_severe_cohort, args):
     """Writing one of the command's inputs would replace what it reads: refused in one line,
-    before any work, the input untouched (issue 27, row 4)."""
+    before any work, the input untouched."""
     import shutil
     shutil.copy(small_severe_cohort, tmp_path / "c.parquet")
     before = (tmp_path / "c.parquet").read_bytes()
@@ -398,7 +398,7 @@ def test_an_output_that_is_an_input_is_refused(tmp_path, small_severe_cohort, ar
 
 
 def test_calibrating_a_calibrated_table_replaces_its_weights(tmp_path, small_severe_cohort):
-    """A second calibration writes one weight column, readable (issue 27, row 3)."""
+    """A second calibration writes one weight column, readable."""
     import shutil
 
     import popsim
@@ -419,7 +419,7 @@ def test_calibrating_a_calibrated_table_replaces_its_weights(tmp_path, small_sev
 def test_messages_name_the_option_the_user_gave(tmp_path):
     """A COUNT of 0 states COUNT's range; sensitivity's --area is named --area, not the
     sweep's --areas; a --set heart_period the timing law cannot time names heart_period
-    (issue 27, row 17)."""
+   ."""
     line = refused(tmp_path, "sweep", "--areas", "0.6:1.0:0", "--n", "4")
     assert "COUNT an integer in [1, " in line
     code, out, err = run_cli(["sensitivity", "--area", "4.9", "--samples", "2"], cwd=tmp_path)
@@ -445,7 +445,7 @@ def _with_metadata(source, target, change):
 
 def test_damaged_metadata_is_named_and_the_data_still_read(tmp_path, small_severe_cohort):
     """A metadata entry or a unit that is not UTF-8: a warning names it, the rows read as
-    they are, analyze runs (issue 27, row 16)."""
+    they are, analyze runs."""
     import popsim
 
     def damage(meta):
@@ -471,7 +471,7 @@ def test_damaged_metadata_is_named_and_the_data_still_read(tmp_path, small_sever
 
 def test_a_member_files_settings_are_checked_as_a_new_requests(tmp_path, small_severe_cohort):
     """A cohort file whose request says max_steps_per_beat = 1e30: simulate --member refuses
-    it in one line naming the setting and its range (issue 27, row 19)."""
+    it in one line naming the setting and its range."""
     from popsim.solver import SolverSettings
 
     def huge(meta):
@@ -489,14 +489,14 @@ def test_a_member_files_settings_are_checked_as_a_new_requests(tmp_path, small_s
 
 
 def test_whatif_names_its_posterior_argument(tmp_path):
-    """whatif's positional argument is POSTERIOR, and errors say so (issue 27, row 17)."""
+    """whatif's positional argument is POSTERIOR, and errors say so."""
     line = refused(tmp_path, "whatif", "missing.parquet", "--area", "1.0")
     assert "argument POSTERIOR" in line
 
 
 def test_an_ascii_terminal_gets_escapes_not_a_crash(tmp_path, small_severe_cohort):
     """LC_ALL=C without UTF-8 mode: the plus-minus signs of calibrate population's report come
-    out as escapes, exit 0 (issue 27, row 20)."""
+    out as escapes, exit 0."""
     import shutil
     import subprocess
     import sys
@@ -524,7 +524,7 @@ def test_long_file_names_work_up_to_the_limit_and_are_refused_past_it(tmp_path,
                                                                        small_severe_cohort):
     """The temporary name is cut to fit, so any name that leaves room for NAME.lock (and a
     cohort's NAME.parts) is written; a longer one is refused up front, naming the limit
-    (issue 27, row 11)."""
+   ."""
     from popsim.io.guard import name_max
     limit = name_max(tmp_path)
     longest = "E" * (limit - len(".lock") - len(".csv")) + ".csv"
@@ -540,7 +540,7 @@ def test_long_file_names_work_up_to_the_limit_and_are_refused_past_it(tmp_path,
 
 def test_a_parameter_fixed_by_set_is_not_varied_by_sensitivity(tmp_path):
     """sensitivity --set NAME=VALUE leaves NAME out of the Saltelli design; asking to vary it
-    too is refused in one line (issue 27, row 6)."""
+    too is refused in one line."""
     from popsim.cohorts.spec import load_spec
     from popsim.analysis.sobol import problem_from_spec
 
@@ -557,7 +557,7 @@ def test_a_parameter_fixed_by_set_is_not_varied_by_sensitivity(tmp_path):
 def test_whatif_checks_its_rows_as_simulate_member_does(tmp_path, small_severe_cohort, name,
                                                          value):
     """An edited posterior with an impossible parameter is refused in one line, not run to
-    empty predictions (issue 27, row 12)."""
+    empty predictions."""
     frame = pq.read_table(small_severe_cohort).to_pandas()
     frame.loc[frame.index[0], name] = value
     frame.to_parquet(tmp_path / "p.parquet")
@@ -574,7 +574,7 @@ def _weighted_copy(source, target, weights):
 def test_a_group_without_weight_is_reported_and_bad_weights_refused(tmp_path,
                                                                     small_severe_cohort):
     """Weight 0 for a whole group: analyze, plot and the API say so instead of failing;
-    a negative, NaN or infinite weight is refused in one line (issue 27, row 2)."""
+    a negative, NaN or infinite weight is refused in one line."""
     from popsim.analysis.summaries import describe
     from popsim.analysis.statistics import weighted_quantiles
 
@@ -605,7 +605,7 @@ def test_a_group_without_weight_is_reported_and_bad_weights_refused(tmp_path,
 ])
 def test_every_writing_command_refuses_a_held_output(tmp_path, small_severe_cohort, args):
     """While another popsim process writes an output (its lock), analyze, export, plot and
-    calibrate refuse it in one line naming the holder (issue 27, row 13)."""
+    calibrate refuse it in one line naming the holder."""
     import shutil
     shutil.copy(small_severe_cohort, tmp_path / "c.parquet")
     held = tmp_path / args[args.index("--out") + 1]
@@ -673,7 +673,7 @@ def test_a_kernel_call_off_the_main_thread_runs_there(monkeypatch):
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc, a folder that takes no file")
 def test_an_unwritable_home_adds_no_lines_before_the_error(tmp_path, small_severe_cohort):
     """A home where matplotlib cannot make its folder, and an --out where no file can be
-    created: popsim's one line and nothing else (issue 27, row 18)."""
+    created: popsim's one line and nothing else."""
     (tmp_path / "home").write_text("a file where a folder should be")
     env = dict(os.environ, HOME=str(tmp_path / "home" / "sub"))
     for name in ("MPLCONFIGDIR", "XDG_CONFIG_HOME"):

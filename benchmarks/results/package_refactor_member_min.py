@@ -1,6 +1,7 @@
 """Minimum of 15 runs of one member (10 beats, one thread) per valve model and case, for the
-issue-15 before / after comparison (benchmarks/results/issue15_refactor.md). OLD=1 imports
-the layout of the code before it (top-level kernels package)."""
+before / after comparison of benchmarks/results/package_refactor.md. OLD=1 imports the layout
+of the code before it (top-level kernels package). A record: it runs against the code of that
+time (popsim.valve_models has since moved to popsim.model.valve_models)."""
 
 import os
 import time

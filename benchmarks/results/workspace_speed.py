@@ -1,11 +1,12 @@
 """Time the cohort kernel on N fixed severe members of valve model V (compile excluded): the
 best of 3 runs, printed as JSON with the beats run.
 
-    python benchmarks/results/issue17_workspace_speed.py 200 M3
+    python benchmarks/results/workspace_speed.py 200 M3
 
 An earlier version is timed the same way from a non-editable install of its commit on
 PYTHONPATH (git worktree add /tmp/old REV; pip install --no-deps --target /tmp/old-site
-/tmp/old; PYTHONPATH=/tmp/old-site python ...), the versions in turn, several rounds.
+/tmp/old; PYTHONPATH=/tmp/old-site python ...), the versions in turn, several rounds. A record:
+it runs against the code of that time (popsim.engine is popsim.solver since).
 """
 import json
 import sys
