@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
 import typer
 
 from popsim import console
@@ -24,7 +23,7 @@ from popsim.options import (
     ParameterSet, PlotKind, RTOL_HELP, SCALE_OUT, SEED_HELP, SOLVER, SPEC_HELP, START_HELP,
     STEADY_HELP, STEPS_HELP, Scheduler, Start, VALVE_NAMES, Valve, WALKERS_HELP, WAVEFORM_HELP,
     WORKERS_HELP, chunk_option, device_option, examples_text, flag, help_text, option,
-    overwrite_option, set_option, valve_option,
+    overwrite_option, parse_areas, parse_range, parse_sets, set_option, valve_option,
 )
 from popsim.model import defaults
 
@@ -55,20 +54,6 @@ def _version(value: bool) -> None:
     if value:
         print(f"popsim {__version__}")
         raise typer.Exit()
-
-
-def _parse_sets(pairs: list[str]) -> dict[str, float]:
-    from popsim.errors import InputError
-    out = {}
-    for pair in pairs:
-        name, sep, value = pair.partition("=")
-        if not sep:
-            raise InputError("set", "NAME=VALUE", pair)
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise InputError("set", f"NAME=VALUE with a number for {name.strip()}", pair)
-    return out
 
 
 def _finite_or_none(value):
@@ -131,7 +116,7 @@ def simulate(
         from popsim.patient.simulate import simulate as run
         result = run(valve=valve.value, case=case, area_cm2=area, beats=beats,
                      method=method.value, dt=dt, rtol=rtol, atol=atol,
-                     parameter_set=parameter_set.value, sets=_parse_sets(set_),
+                     parameter_set=parameter_set.value, sets=parse_sets(set_),
                      waveform=waveform is not None, steady=steady, steady_tol=steady_tol,
                      max_beats=max_beats)
     if waveform is not None:
@@ -214,7 +199,7 @@ def _run_cohort(ctx: typer.Context, out: Path, **members) -> None:
     a Dask cluster, with its progress and the one-line report of what it runs."""
     from popsim.api.schedule import CohortRun, run_option_names
 
-    options = {**ctx.params, "sets": _parse_sets(ctx.params["set_"]), "out": out}
+    options = {**ctx.params, "sets": parse_sets(ctx.params["set_"]), "out": out}
     run = CohortRun(**members, **{name: _plain(options[name]) for name in run_option_names()
                                   if name in options})
     quiet = ctx.params["quiet"]
@@ -239,28 +224,6 @@ def _to_stderr(line: str) -> None:
 def _plain(value):
     """An option's value as the library takes it: a choice's text, not its enumeration."""
     return value.value if isinstance(value, enum.Enum) else value
-
-
-def _parse_areas(text: str) -> tuple[float, ...]:
-    from popsim.virtual_cohort.request import AREAS_LIMIT
-    from popsim.errors import InputError
-    try:
-        if ":" in text:
-            low, high, count = text.split(":")
-            low, high, count = float(low), float(high), int(count)
-        else:
-            areas = tuple(float(a) for a in text.split(","))
-    except ValueError:
-        raise InputError("areas", "LOW:HIGH:COUNT or a comma list of areas in cm2", text) \
-            from None
-    if ":" in text:
-        if not 1 <= count <= AREAS_LIMIT:
-            raise InputError("areas", f"LOW:HIGH:COUNT with COUNT an integer in [1, "
-                             f"{AREAS_LIMIT}]", text)
-        return tuple(float(a) for a in np.round(np.linspace(low, high, count), 6))
-    if len(areas) > AREAS_LIMIT:
-        raise InputError("areas", f"at most {AREAS_LIMIT} areas", f"{len(areas)} areas")
-    return areas
 
 
 @command("The same patients at a grid of aortic valve areas.",
@@ -301,7 +264,7 @@ def sweep(
 ):
     """One cohort at a grid of aortic opening areas: one table, the area a column
     (area_cm2 exactly as asked), the same patient_id for the same patient at every area."""
-    _run_cohort(ctx, out, n=n, grade=None, areas=_parse_areas(areas))
+    _run_cohort(ctx, out, n=n, grade=None, areas=parse_areas(areas))
 
 
 @command("Medians, IQRs and 5-95% per grade or area; guideline agreement.",
@@ -364,7 +327,7 @@ def sensitivity(
     from popsim.api.analysis import sensitivity as indices
 
     indices(area, None if grade is None else grade.value, case, valve=valve.value, spec=spec,
-            sets=_parse_sets(set_), samples=samples, parameters=parameters, seed=seed, out=out,
+            sets=parse_sets(set_), samples=samples, parameters=parameters, seed=seed, out=out,
             overwrite=overwrite, threads=threads, device=device.value, progress=not quiet,
             announce=None if quiet else _to_stderr, report=print)
     print(f"wrote {out}")
@@ -397,7 +360,9 @@ def plot(
     member: Optional[str] = option(None, help="waveforms: FILE.parquet:ROW of a cohort instead "
                                     "of the paper's case.", panel="Waveforms",
                                     metavar="FILE:ROW"),
-):
+    xlim: Optional[str] = option(None, help="gradient-area: the x axis, LOW:HIGH in cm2 "
+                                 "(default: a graded cohort's stenotic range 0-2.5, a sweep's "
+                                 "areas).", panel=OUTPUT, metavar="LOW:HIGH")):
     """Figures for papers, with units, n, valve model and seed: gradient and jet velocity
     against area with the population band and guideline thresholds, distributions per
     group, PV loop and waveforms with valve opening and closing marked, Sobol indices."""
@@ -405,7 +370,8 @@ def plot(
 
     out = out or Path(f"{kind.value}.png")
     figure(kind.value, results, out=out, overwrite=overwrite, color_by=color_by, by=by,
-           valve=valve.value, case=case, member=member)
+           valve=valve.value, case=case, member=member,
+           xlim=None if xlim is None else parse_range(xlim, "xlim"))
     print(f"wrote {out}")
 
 
@@ -562,7 +528,7 @@ def whatif(
     from popsim.io.outputs import default_output
 
     out = out or default_output(posterior, "-whatif.csv", "posterior")
-    predictions = predict(posterior, areas=None if area is None else _parse_areas(area),
+    predictions = predict(posterior, areas=None if area is None else parse_areas(area),
                           heart_rate=heart_rate, contractility=contractility, out=out,
                           overwrite=overwrite, command=_command_line())
     print(format_predictions(predictions))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import enum
 
+import numpy as np
 import typer
 
 from popsim.cohorts.grades import GRADES
@@ -154,3 +155,52 @@ POSTERIOR_MEMBERS_HELP = ("Posterior draws written as members, at most (the thin
                           "distinct draws, where it holds fewer).")
 POSTERIOR_OUT_HELP = ("The posterior members, a cohort table: distinct draws of the thinned "
                       "chain (default PATIENT-posterior.parquet in this folder).")
+
+
+# ---------------------------------------------------------------- options given as text
+def parse_sets(pairs: list[str]) -> dict[str, float]:
+    """--set NAME=VALUE pairs as {name: value}."""
+    from popsim.errors import InputError
+    out = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep:
+            raise InputError("set", "NAME=VALUE", pair)
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError("set", f"NAME=VALUE with a number for {name.strip()}", pair)
+    return out
+
+
+def parse_range(text: str, field: str) -> tuple[float, float]:
+    """LOW:HIGH as two numbers."""
+    from popsim.errors import InputError
+    try:
+        low, high = (float(part) for part in text.split(":"))
+    except ValueError:
+        raise InputError(field, "LOW:HIGH, two numbers", text) from None
+    return low, high
+
+
+def parse_areas(text: str) -> tuple[float, ...]:
+    """--areas: LOW:HIGH:COUNT (evenly spaced, rounded to 6 decimals) or a comma list."""
+    from popsim.virtual_cohort.request import AREAS_LIMIT
+    from popsim.errors import InputError
+    try:
+        if ":" in text:
+            low, high, count = text.split(":")
+            low, high, count = float(low), float(high), int(count)
+        else:
+            areas = tuple(float(a) for a in text.split(","))
+    except ValueError:
+        raise InputError("areas", "LOW:HIGH:COUNT or a comma list of areas in cm2", text) \
+            from None
+    if ":" in text:
+        if not 1 <= count <= AREAS_LIMIT:
+            raise InputError("areas", f"LOW:HIGH:COUNT with COUNT an integer in [1, "
+                             f"{AREAS_LIMIT}]", text)
+        return tuple(float(a) for a in np.round(np.linspace(low, high, count), 6))
+    if len(areas) > AREAS_LIMIT:
+        raise InputError("areas", f"at most {AREAS_LIMIT} areas", f"{len(areas)} areas")
+    return areas

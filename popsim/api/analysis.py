@@ -187,11 +187,12 @@ def parameters() -> pd.DataFrame:
 
 def plot(kind: str, results=None, *, out: str | Path | None = None, overwrite: bool = False,
          color_by: str | None = None, by: str | None = None, valve: str = DEFAULT_VALVE,
-         case: int = 1, member: str | None = None):
+         case: int = 1, member: str | None = None, xlim: tuple[float, float] | None = None):
     """A figure (matplotlib Figure) of ``kind``: gradient-area, distributions or sobol of a
     results table (a path or a DataFrame), a trial's (trial, before-after), or waveforms of
     the paper's ``case`` or of a cohort ``member`` (FILE.parquet:ROW); saved where ``out`` is
-    given (.png, .svg, .pdf)."""
+    given (.png, .svg, .pdf). ``xlim``: gradient-area's x axis (low, high) in cm² (default: a
+    graded cohort's stenotic range, a sweep's areas)."""
     from popsim.io.outputs import check_figure_target, writing
     from popsim.plots import figures as plots
 
@@ -204,20 +205,22 @@ def plot(kind: str, results=None, *, out: str | Path | None = None, overwrite: b
     elif results is None:
         raise InputError("results", f"a results table for {kind}")
     else:
-        figure = results_figure(kind, results_frame(results, PLOT_COLUMNS[kind]), color_by, by)
+        figure = results_figure(kind, results_frame(results, PLOT_COLUMNS[kind]), color_by, by,
+                                xlim)
     if out is not None:
         with writing(out):
             plots.save(figure, out)
     return figure
 
 
-def results_figure(kind: str, frame: pd.DataFrame, color_by: str | None, by: str | None):
+def results_figure(kind: str, frame: pd.DataFrame, color_by: str | None, by: str | None,
+                   xlim: tuple[float, float] | None = None):
     """The figure of a results table: gradient-area, distributions, Sobol bars or a trial's."""
     from popsim.plots import figures as plots
     if kind == "gradient-area":
         if color_by is not None and color_by not in frame.columns:
             raise InputError("color_by", "a column of the results table", color_by)
-        return plots.gradient_vs_area(frame, color_by=color_by)
+        return plots.gradient_vs_area(frame, color_by=color_by, xlim=xlim)
     if kind == "distributions":
         if by is not None and by not in frame.columns:
             raise InputError("by", "a column of the results table", by)

@@ -1,6 +1,7 @@
-"""Gradient and jet velocity against the aortic opening area: the members as dots, the
-population's median and 5-95% band (per area of a sweep, running over the members of a graded
-cohort) and the guideline thresholds."""
+"""Gradient and jet velocity against the aortic opening area: the members as dots (coloured by
+a column: ordered grade colours, one colour per class, or a colour bar for a continuous one),
+the population's median, interquartile and 5-95% bands (per area of a sweep, running over the
+members of a graded cohort) and the guideline thresholds."""
 
 from __future__ import annotations
 
@@ -10,23 +11,31 @@ from matplotlib.figure import Figure
 
 from popsim.analysis.summaries import WEIGHT, as_text
 from popsim.patient.echo import THRESHOLDS
+from popsim.errors import InputError
 from popsim.plots.style import (
-    KNOWN_ORDER, THRESHOLD_COLOR, _caption, _areas_repeat, ok_members, population_caption,
+    GRADE_COLORS, KNOWN_ORDER, MAX_CATEGORIES, OUTPUT_LABELS, THRESHOLD_COLOR, _areas_repeat,
+    _caption, ok_members, population_caption,
 )
 
-AREA_LABEL = "aortic opening area A_base Ar_max [cm²]"
+AREA_LABEL = OUTPUT_LABELS["area_cm2"]
+NO_CLASS = "no class (not severe by area)"
+# A graded cohort's x axis frames the stenotic range (the healthy valves' areas reach 7 cm²)
+STENOTIC_XLIM = (0.0, 2.5)
 # Colours of the member classes (color_by): not C0 (the band) nor C1 (the Doppler median).
 CLASS_COLORS = ("C3", "C2", "C4", "C5", "C6", "C8", "C9", "C7")
 # Running band of a continuous cohort: members per window, and vertices per drawn line.
 MIN_WINDOW, MAX_WINDOW, MAX_POINTS = 10, 400, 300
 
 
+QUANTILES = (0.05, 0.95, 0.25, 0.75)  # the outer band, then the interquartile one
+
+
 def _sweep_band(ok: pd.DataFrame, column: str):
-    """Median and 5-95% of ``column`` per distinct opening area of a sweep."""
+    """Median, 5-95% and interquartile range of ``column`` per distinct area of a sweep."""
     part = ok[np.isfinite(ok[column])]
     grouped = part[column].groupby(part.area_cm2.round(6))
     return (grouped.median().index.to_numpy(dtype=float), grouped.median().to_numpy(),
-            grouped.quantile(0.05).to_numpy(), grouped.quantile(0.95).to_numpy())
+            *(grouped.quantile(q).to_numpy() for q in QUANTILES))
 
 
 def _runs_without_gaps(areas: np.ndarray) -> list[slice]:
@@ -51,8 +60,8 @@ def _running(areas: np.ndarray, values: np.ndarray, window: int):
         return roll(series, max(1, window // 2)).mean().to_numpy()
 
     area, y = roll(areas, window), roll(values, window)
-    columns = [smooth(area.median()), smooth(y.median()), smooth(y.quantile(0.05)),
-               smooth(y.quantile(0.95))]
+    columns = [smooth(area.median()), smooth(y.median()),
+               *(smooth(y.quantile(q)) for q in QUANTILES)]
     keep = np.unique(np.r_[np.arange(0, areas.size, max(1, areas.size // MAX_POINTS)),
                            areas.size - 1])
     return [column[keep] for column in columns]
@@ -68,34 +77,62 @@ def _continuous_band(ok: pd.DataFrame, column: str):
     # A run with too few members for a 5-95% gets none: its dots show it.
     runs = [_running(areas[run], values[run], min(window, run.stop - run.start))
             for run in _runs_without_gaps(areas) if run.stop - run.start >= MIN_WINDOW]
+    width = 2 + len(QUANTILES)
     if not runs:
-        return [np.array([])] * 4
-    gap = [np.array([np.nan])] * 4  # breaks the line and the band
+        return [np.array([])] * width
+    gap = [np.array([np.nan])] * width  # breaks the line and the band
     pieces = [piece for run in runs for piece in (run, gap)][:-1]
-    return [np.concatenate([piece[i] for piece in pieces]) for i in range(4)]
+    return [np.concatenate([piece[i] for piece in pieces]) for i in range(width)]
 
 
-def _members(ax, ok: pd.DataFrame, column: str, color_by: str | None) -> None:
-    """The members as dots: grey, or one colour per value of color_by (grey where empty); a
-    calibrated table's dots sized by their weights."""
-    def size(part, base):
-        return base * part[WEIGHT].to_numpy(float) if WEIGHT in part else base
+def _size(part: pd.DataFrame, base: float):
+    """A dot's size: ``base``, times its weight in a calibrated table."""
+    return base * part[WEIGHT].to_numpy(float) if WEIGHT in part else base
 
+
+def is_continuous(values: pd.Series) -> bool:
+    """A numeric column of more values than MAX_CATEGORIES: a colour bar, not a legend."""
+    return (pd.api.types.is_numeric_dtype(values.dtype)
+            and not isinstance(values.dtype, pd.CategoricalDtype)
+            and values.nunique() > MAX_CATEGORIES)
+
+
+def _continuous_members(ax, ok: pd.DataFrame, column: str, color_by: str):
+    """The members coloured by a continuous column (viridis); returns the scatter, for the
+    colour bar."""
+    return ax.scatter(ok.area_cm2, ok[column], s=_size(ok, 5), c=ok[color_by].to_numpy(float),
+                      cmap="viridis", alpha=0.6, gid="members")
+
+
+def _members(ax, ok: pd.DataFrame, column: str, color_by: str | None):
+    """The members as dots: grey, or one colour per value of color_by (grades in their
+    sequential palette, others in turn; grey where a member has none), or a colour scale for a
+    continuous column (returned for its colour bar); a calibrated table's dots sized by their
+    weights."""
+    size = _size
     if color_by is None:
         ax.scatter(ok.area_cm2, ok[column], s=size(ok, 4), alpha=0.25, color="0.5",
                    label="members", gid="members")
-        return
+        return None
+    if is_continuous(ok[color_by]):
+        return _continuous_members(ax, ok, column, color_by)
     labels = as_text(ok[color_by]).replace({"nan": "", "<NA>": ""})
     values = [v for v in KNOWN_ORDER if v in set(labels)] + sorted(
         set(labels) - set(KNOWN_ORDER) - {""})
+    if len(values) > MAX_CATEGORIES:
+        raise InputError("color_by", f"a column of at most {MAX_CATEGORIES} values, or a "
+                         f"numeric one (drawn as a colour bar)", f"{color_by}: {len(values)} "
+                         "values")
     rest = ok[labels == ""]
     if not rest.empty:
         ax.scatter(rest.area_cm2, rest[column], s=size(rest, 4), alpha=0.25, color="0.6",
-                   label="no class", gid="members")
+                   label=NO_CLASS, gid="members")
     for i, value in enumerate(values):
         part = ok[labels == value]
+        color = GRADE_COLORS.get(value, CLASS_COLORS[i % len(CLASS_COLORS)])
         ax.scatter(part.area_cm2, part[column], s=size(part, 6), alpha=0.6, gid="members",
-                   label=value, color=CLASS_COLORS[i % len(CLASS_COLORS)])
+                   label=value, color=color)
+    return None
 
 
 def _thresholds(ax, measure: str) -> None:
@@ -111,36 +148,65 @@ def _thresholds(ax, measure: str) -> None:
         ax.axvline(value, color=THRESHOLD_COLOR, ls=":", lw=0.8, gid="area threshold")
 
 
+def default_xlim(frame: pd.DataFrame, repeat: bool) -> tuple[float, float] | None:
+    """The stenotic range where a graded cohort has members beyond it; a sweep's own areas."""
+    if repeat or not (frame["area_cm2"] > STENOTIC_XLIM[1]).any():
+        return None
+    return STENOTIC_XLIM
+
+
 def gradient_vs_area(frame: pd.DataFrame, title: str = "",
-                     color_by: str | None = None) -> Figure:
+                     color_by: str | None = None,
+                     xlim: tuple[float, float] | None = None) -> Figure:
     """Catheter mean gradient (with the Doppler mean gradient's median beside it) and Doppler
     peak jet velocity against the aortic opening area: the members as dots (coloured by the
     values of ``color_by``, e.g. flow_gradient_class), the median and 5-95% of members, and the
     guideline thresholds. A sweep gets them per distinct area; a graded cohort (an area per
-    member) as running values over members sorted by area, only where there are members."""
+    member) as running values over members sorted by area, only where there are members.
+    ``xlim`` (low, high) [cm²]: the x axis; by default a graded cohort's stenotic range
+    (STENOTIC_XLIM, the members beyond it counted in the caption), a sweep's areas."""
     ok = ok_members(frame)
-    band = _sweep_band if _areas_repeat(frame) else _continuous_band
+    repeat = _areas_repeat(frame)
+    band = _sweep_band if repeat else _continuous_band
+    if xlim is not None and not (len(xlim) == 2 and 0 <= xlim[0] < xlim[1]):
+        raise InputError("xlim", "(low, high) areas in cm2 with 0 <= low < high", xlim)
+    xlim = default_xlim(ok, repeat) if xlim is None else tuple(xlim)
     marker = "o" if band is _sweep_band else None
     fig = Figure(figsize=(11, 4.5), layout="constrained")
     axes = fig.subplots(1, 2)
     panels = (("ao_mean_gradient_mmhg", "catheter mean gradient [mmHg]", "mean_gradient"),
               ("ao_peak_velocity_m_s", "Doppler peak jet velocity [m/s]", "peak_velocity"))
+    scales = []
     for ax, (column, label, measure) in zip(axes, panels):
-        _members(ax, ok, column, color_by)
-        x, median, low, high = band(ok, column)
-        ax.fill_between(x, low, high, alpha=0.3, color="C0", lw=0, label="5-95% of members",
+        scales.append(_members(ax, ok, column, color_by))
+        x, median, low, high, q25, q75 = band(ok, column)
+        ax.fill_between(x, low, high, alpha=0.2, color="C0", lw=0, label="5-95% of members",
                         gid="band")
+        ax.fill_between(x, q25, q75, alpha=0.35, color="C0", lw=0, label="interquartile range",
+                        gid="iqr band")
         ax.plot(x, median, color="C0", lw=2, marker=marker, ms=3, label="median", gid="median")
         _thresholds(ax, measure)
         ax.set_xlabel(AREA_LABEL)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+        if xlim is not None:
+            ax.set_xlim(*xlim)
     if "doppler_mean_gradient_mmhg" in ok:
-        x, median, _, _ = band(ok, "doppler_mean_gradient_mmhg")
+        x, median, *_ = band(ok, "doppler_mean_gradient_mmhg")
         axes[0].plot(x, median, color="C1", lw=1.5, ls="--", marker=marker, ms=3,
                      label="Doppler mean gradient, median", gid="doppler median")
-    axes[0].legend(loc="upper right", fontsize=7, markerscale=2)
+    for ax in axes:
+        ax.legend(loc="upper right", fontsize=7, markerscale=2)
+    if scales[-1] is not None:
+        bar = fig.colorbar(scales[-1], ax=list(axes), shrink=0.9, pad=0.01)
+        bar.set_label(OUTPUT_LABELS.get(color_by, color_by.replace("_", " ")))
+        bar.ax.set_gid("colorbar")
     fig.suptitle(title or "Gradient and jet velocity against valve area (dashed: guideline "
                  "thresholds; dotted: area thresholds 1.0, 1.5 cm²)", fontsize=10)
-    _caption(fig, population_caption(frame))
+    caption = population_caption(frame)
+    if xlim is not None:
+        outside = int(((ok.area_cm2 < xlim[0]) | (ok.area_cm2 > xlim[1])).sum())
+        if outside:
+            caption += f"; {outside} members outside {xlim[0]:g}-{xlim[1]:g} cm² not shown"
+    _caption(fig, caption)
     return fig

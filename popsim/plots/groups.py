@@ -38,7 +38,7 @@ def _group_keys(ok: pd.DataFrame, by: str) -> pd.Series:
 
 
 def _group_axis(by: str) -> str:
-    return {"area_cm2": "aortic opening area [cm²]"}.get(by, by.replace("_", " "))
+    return OUTPUT_LABELS["area_cm2"] if by == "area_cm2" else by.replace("_", " ")
 
 
 def _tick_labels(order: list) -> tuple[list[str], int]:

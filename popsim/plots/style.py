@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from popsim.analysis.summaries import WEIGHT, grouping  # noqa: E402
+from popsim.analysis.summaries import WEIGHT, grouping, is_sweep  # noqa: E402
 from popsim.cohorts.grades import GRADES  # noqa: E402
 from popsim.errors import InputError  # noqa: E402
 from popsim.io.outputs import FIGURE_FORMATS  # noqa: E402
@@ -27,6 +27,7 @@ FORMATS = FIGURE_FORMATS
 DPI = 200
 # Readable names of outputs, with units (axis labels, Sobol panel titles).
 OUTPUT_LABELS = {
+    "area_cm2": "aortic valve area [cm²]",
     "ao_mean_gradient_mmhg": "mean gradient [mmHg]",
     "doppler_mean_gradient_mmhg": "Doppler mean gradient [mmHg]",
     "ao_peak_velocity_m_s": "Doppler peak jet velocity [m/s]",
@@ -36,6 +37,10 @@ OUTPUT_LABELS = {
 # Values with a meaningful order, shown in it (grades: clinical order, mildest first).
 KNOWN_ORDER = (*GRADES, *FLOW_GRADIENT_CLASSES)
 THRESHOLD_COLOR = "0.2"
+# The grades' colours: one sequential palette from no stenosis (light) to critical (dark).
+GRADE_COLORS = dict(zip(GRADES, matplotlib.colormaps["YlOrRd"](
+    [0.2 + 0.75 * i / (len(GRADES) - 1) for i in range(len(GRADES))])))
+MAX_CATEGORIES = 12   # a colour-by column with more values than this is drawn as a colour bar
 
 
 # --- files -------------------------------------------------------------------------------------
@@ -76,6 +81,9 @@ def population_caption(frame: pd.DataFrame) -> str:
     (valve model and seed only where the table records them)."""
     n_ok = int((frame["status"] == "ok").sum()) if "status" in frame else len(frame)
     parts = [f"n={n_ok} members ok of {len(frame)} rows"]
+    if is_sweep(frame) and "patient_id" in frame and "area_cm2" in frame:
+        parts[0] = (f"n={frame.patient_id.nunique()} patients x {frame.area_cm2.nunique()} "
+                    f"areas ({n_ok} of {len(frame)} runs ok)")
     if "valve_model" in frame:
         models = sorted(set(frame["valve_model"].dropna().astype(str)) - {""})
         if models:

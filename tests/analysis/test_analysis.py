@@ -149,7 +149,7 @@ def _svg_text(path):
 
 @pytest.mark.parametrize("kind, needs_results, labels", [
     ("gradient-area", True, ["catheter mean gradient [mmHg]", "Doppler peak jet velocity",
-                             "aortic opening area"]),
+                             "aortic valve area"]),
     ("distributions", True, ["stroke volume [mL]", "cardiac output [L/min]"]),
     ("waveforms", False, ["LV volume [mL]", "LV pressure [mmHg]", "area ratio"]),
 ])

@@ -166,7 +166,73 @@ def test_gradient_area_labels_thresholds_and_colour_classes(graded_with_gap):
     levels = {round(line.get_ydata()[0], 6) for line in _lines(fig, "threshold")}
     assert levels == {20.0, 40.0, 3.0, 4.0}
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert {"high-gradient", "normal-flow low-gradient", "no class"} <= set(legend)
+    assert {"high-gradient", "normal-flow low-gradient", "no class (not severe by area)"} <= \
+        set(legend)
+
+
+def _bands(fig, gid):
+    return [c for ax in fig.axes for c in ax.collections if c.get_gid() == gid]
+
+
+def test_both_panels_draw_the_interquartile_and_5_95_bands_with_legends(sweep,
+                                                                        graded_with_gap):
+    for frame in (sweep, graded_with_gap):
+        fig = plots.gradient_vs_area(frame)
+        assert len(_bands(fig, "iqr band")) == 2 and len(_bands(fig, "band")) == 2
+        for ax in fig.axes:
+            labels = [t.get_text() for t in ax.get_legend().get_texts()]
+            assert {"5-95% of members", "interquartile range", "median"} <= set(labels)
+            assert ax.get_xlabel() == "aortic valve area [cm²]"  # not the model's symbols
+
+
+def test_a_continuous_colour_by_draws_a_colour_bar_not_a_legend_entry_per_value(
+        graded_with_gap):
+    frame = graded_with_gap.assign(heart_period=np.linspace(0.6, 1.2, len(graded_with_gap)))
+    fig = plots.gradient_vs_area(frame, color_by="heart_period")
+    bars = [ax for ax in fig.axes if ax.get_gid() == "colorbar"]
+    assert len(bars) == 1 and bars[0].get_ylabel() == "heart period"
+    panels = [ax for ax in fig.axes if ax.get_gid() != "colorbar"]
+    assert all(len(ax.get_legend().get_texts()) <= 5 for ax in panels)
+    width, height = fig.get_size_inches() * fig.dpi
+    assert width <= 1500 and height <= 700  # the figure's size stays in bounds
+
+
+def test_too_many_categories_to_colour_are_refused_by_name(graded_with_gap):
+    frame = graded_with_gap.assign(label=[f"member {i}" for i in range(len(graded_with_gap))])
+    with pytest.raises(InputError) as refused:
+        plots.gradient_vs_area(frame, color_by="label")
+    assert refused.value.field == "color_by" and "at most 12" in refused.value.allowed
+
+
+def test_grades_are_coloured_in_order_from_light_to_dark(graded_with_gap):
+    fig = plots.gradient_vs_area(graded_with_gap, color_by="grade")
+    dots = {c.get_label(): c.get_facecolor()[0] for c in fig.axes[0].collections
+            if c.get_gid() == "members"}
+    order = [g for g in GRADES if g in dots]
+    assert order == ["mild", "moderate", "critical"] or len(order) >= 3
+    luminance = [0.299 * dots[g][0] + 0.587 * dots[g][1] + 0.114 * dots[g][2] for g in order]
+    assert luminance == sorted(luminance, reverse=True), dict(zip(order, luminance))
+
+
+def test_a_graded_cohort_is_framed_to_the_stenotic_range_and_says_what_is_left_out(
+        graded_with_gap):
+    healthy = graded_with_gap.assign(area_cm2=graded_with_gap.area_cm2.where(
+        graded_with_gap.index % 10 != 0, 5.5))
+    fig = plots.gradient_vs_area(healthy)
+    assert all(ax.get_xlim() == (0.0, 2.5) for ax in fig.axes)
+    assert "members outside 0-2.5 cm² not shown" in _caption(fig)
+    wide = plots.gradient_vs_area(healthy, xlim=(0, 6))
+    assert all(ax.get_xlim() == (0.0, 6.0) for ax in wide.axes)
+    assert "not shown" not in _caption(wide)
+    with pytest.raises(InputError) as refused:
+        plots.gradient_vs_area(healthy, xlim=(2, 1))
+    assert refused.value.field == "xlim"
+
+
+def test_a_sweep_s_caption_counts_patients_and_areas(sweep):
+    sweep = sweep.assign(patient_id=np.tile(np.arange(20), len(SWEEP_AREAS)))
+    caption = _caption(plots.gradient_vs_area(sweep))
+    assert caption.startswith(f"n=20 patients x {len(SWEEP_AREAS)} areas")
 
 
 def test_no_member_ok_is_an_error_naming_the_results(sweep):
@@ -212,7 +278,7 @@ def test_distributions_of_a_graded_cohort_by_grade_in_clinical_order(graded_with
 
 def test_distributions_of_a_sweep_by_area_with_readable_ticks(sweep):
     fig = plots.distributions(sweep)
-    assert "by aortic opening area [cm²]" in fig.get_suptitle()
+    assert "by aortic valve area [cm²]" in fig.get_suptitle()
     fig.draw_without_rendering()  # lays the figure out as saving it does
     for ax in fig.axes:
         assert _tick_texts(ax) == [f"{a:g}" for a in SWEEP_AREAS]

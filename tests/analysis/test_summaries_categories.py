@@ -79,4 +79,4 @@ def test_figures_draw_a_categorical_as_its_text(categorical, text):
         assert np.array_equal(_pixels(draw(categorical)), _pixels(draw(text)))
     legend = [t.get_text() for t in plots.gradient_vs_area(
         categorical, color_by="flow_gradient_class").axes[0].get_legend().get_texts()]
-    assert "no class" in legend and "nan" not in legend
+    assert "no class (not severe by area)" in legend and "nan" not in legend
