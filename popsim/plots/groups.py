@@ -1,5 +1,7 @@
 """Distributions per group of members: box plots (quartiles, 5-95% whiskers, weighted for a
-calibrated table) of mean gradient, Doppler peak velocity, stroke volume and cardiac output."""
+calibrated table) of catheter mean gradient, Doppler peak velocity, stroke volume and cardiac
+output, each box's n under it, grades in their ordered colours with their area bands, and the
+guideline thresholds of gradient and velocity."""
 
 from __future__ import annotations
 
@@ -12,12 +14,20 @@ from matplotlib.figure import Figure
 from popsim.analysis.statistics import member_weights, weighted_quantiles
 from popsim.analysis.summaries import WEIGHT, as_text, grouping
 from popsim.errors import InputError
+from popsim.cohorts.grades import GRADES
+from popsim.patient.echo import THRESHOLDS
 from popsim.plots.style import (
-    KNOWN_ORDER, OUTPUT_LABELS, _caption, ok_members, population_caption,
+    GRADE_COLORS, KNOWN_ORDER, OUTPUT_LABELS, THRESHOLD_COLOR, _caption, ok_members,
+    population_caption,
 )
 
 DISTRIBUTION_COLUMNS = ("ao_mean_gradient_mmhg", "ao_peak_velocity_m_s", "stroke_volume_ml",
                         "cardiac_output_l_min")
+# the guideline thresholds drawn on a panel: its column's measure (popsim.patient.echo)
+PANEL_THRESHOLDS = {"ao_mean_gradient_mmhg": "mean_gradient",
+                    "ao_peak_velocity_m_s": "peak_velocity"}
+BOX_COLOR = "#9ecae1"   # a group that is no grade
+MAX_COUNTED_TICKS = 8   # with more boxes than this, n goes to the title (it would not fit)
 
 
 def _ordered(values) -> list:
@@ -41,15 +51,40 @@ def _group_axis(by: str) -> str:
     return OUTPUT_LABELS["area_cm2"] if by == "area_cm2" else by.replace("_", " ")
 
 
-def _tick_labels(order: list) -> tuple[list[str], int]:
-    """Short labels (areas with 3 significant digits), every one while they fit (24), else
-    every k-th; and the rotation."""
-    labels = [f"{v:.3g}" if isinstance(v, (float, np.floating)) else str(v) for v in order]
+def _grade_text(value) -> str:
+    """A grade with its area band ('severe\n0.6-1.0 cm²'); other values as they are."""
+    band = GRADES.get(value) if isinstance(value, str) else None
+    if isinstance(value, str) and value in GRADES:
+        return f"{value}\n{band[0]:g}-{band[1]:g} cm²" if band else f"{value}\nno stenosis"
+    return f"{value:.3g}" if isinstance(value, (float, np.floating)) else str(value)
+
+
+def _tick_labels(order: list, counts: list[int]) -> tuple[list[str], int]:
+    """Short labels (areas with 3 significant digits, grades with their area bands) with each
+    box's n, every one while they fit (24), else every k-th; and the rotation (none for
+    numbers, which stay short)."""
+    labels = [_grade_text(v) + (f"\nn={n}" if len(order) <= MAX_COUNTED_TICKS else "")
+              for v, n in zip(order, counts)]
     step = math.ceil(len(labels) / 24)
     labels = [text if i % step == 0 else "" for i, text in enumerate(labels)]
     numeric = all(isinstance(v, (float, np.floating)) for v in order)
-    rotation = 0 if len(order) <= 6 and max(map(len, labels)) <= 8 else (90 if numeric else 30)
+    longest = max(len(line) for text in labels for line in text.split("\n"))
+    rotation = 0 if numeric or (len(order) <= 6 and longest <= 14) else 30
     return labels, rotation
+
+
+def _box_colors(order: list) -> list:
+    return [GRADE_COLORS.get(v, BOX_COLOR) if isinstance(v, str) else BOX_COLOR for v in order]
+
+
+def _panel_thresholds(ax, column: str) -> None:
+    if column not in PANEL_THRESHOLDS:
+        return
+    moderate, severe, _ = THRESHOLDS[PANEL_THRESHOLDS[column]]
+    for value, name in ((moderate, "moderate"), (severe, "severe")):
+        ax.axhline(value, color=THRESHOLD_COLOR, ls="--", lw=0.8, gid="threshold")
+        ax.text(1.0, value, f" {name}", transform=ax.get_yaxis_transform(),
+                color=THRESHOLD_COLOR, va="center", ha="left", fontsize=7)
 
 
 def distributions(frame: pd.DataFrame, by: str | None = None) -> Figure:
@@ -63,17 +98,27 @@ def distributions(frame: pd.DataFrame, by: str | None = None) -> Figure:
         raise InputError("by", "a column of the results table", by)
     keys = _group_keys(ok, by)
     order = _ordered(keys)
-    labels, rotation = _tick_labels(order)
+    labels, rotation = _tick_labels(order, [int((keys == g).sum()) for g in order])
+    colors = _box_colors(order)
     fig = Figure(figsize=(10, 7), layout="constrained")
     for ax, column in zip(fig.subplots(2, 2).flat, DISTRIBUTION_COLUMNS):
-        ax.bxp([box_statistics(ok.loc[keys == g], column) for g in order], showfliers=False)
+        boxes = ax.bxp([box_statistics(ok.loc[keys == g], column) for g in order],
+                       showfliers=False, patch_artist=True,
+                       medianprops={"color": "0.1"})
+        for patch, color in zip(boxes["boxes"], colors):
+            patch.set_facecolor(color)
+            patch.set_gid("box")
+        _panel_thresholds(ax, column)
         ax.set_xticks(range(1, len(order) + 1), labels, rotation=rotation,
                       ha="right" if rotation == 30 else "center", fontsize=8)
         ax.set_xlabel(_group_axis(by))
         ax.set_ylabel(OUTPUT_LABELS[column])
         ax.grid(alpha=0.3, axis="y")
+    counts = sorted({int((keys == g).sum()) for g in order})
+    each = "" if len(order) <= MAX_COUNTED_TICKS else (
+        f", n={counts[0]} each" if len(counts) == 1 else f", n={counts[0]}-{counts[-1]} each")
     fig.suptitle(f"Distributions by {_group_axis(by)} (box: quartiles, whiskers: 5-95% of "
-                 "members)", fontsize=10)
+                 f"members{each})", fontsize=10)
     _caption(fig, population_caption(frame))
     return fig
 

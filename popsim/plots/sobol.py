@@ -68,7 +68,8 @@ def sobol_bars(indices: pd.DataFrame) -> Figure:
         ax.invert_yaxis()  # largest ST on top
         ax.axvline(0, color="0.3", lw=0.8)
         ax.set_xlabel("Sobol index [-]")
-        ax.set_title(OUTPUT_LABELS.get(output, output), fontsize=10)
+        # the index is dimensionless: the output's name without its unit
+        ax.set_title(OUTPUT_LABELS.get(output, output).split(" [")[0], fontsize=10)
         ax.grid(alpha=0.3, axis="x")
     axes[0].legend(fontsize=8, loc="lower right")
     fig.suptitle("Sobol sensitivity indices", fontsize=10)

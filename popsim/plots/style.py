@@ -28,7 +28,7 @@ DPI = 200
 # Readable names of outputs, with units (axis labels, Sobol panel titles).
 OUTPUT_LABELS = {
     "area_cm2": "aortic valve area [cm²]",
-    "ao_mean_gradient_mmhg": "mean gradient [mmHg]",
+    "ao_mean_gradient_mmhg": "catheter mean gradient [mmHg]",
     "doppler_mean_gradient_mmhg": "Doppler mean gradient [mmHg]",
     "ao_peak_velocity_m_s": "Doppler peak jet velocity [m/s]",
     "stroke_volume_ml": "stroke volume [mL]",

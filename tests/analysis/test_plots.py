@@ -262,7 +262,8 @@ def test_population_caption_seed_from_attrs_or_none(sweep):
 # --- distributions -------------------------------------------------------------------------------
 
 def _tick_texts(ax):
-    return [t.get_text() for t in ax.get_xticklabels()]
+    """Each tick's group (its first line; the lines below say its area band and n)."""
+    return [t.get_text().split("\n")[0] for t in ax.get_xticklabels()]
 
 
 def test_distributions_of_a_graded_cohort_by_grade_in_clinical_order(graded_with_gap):
@@ -272,13 +273,14 @@ def test_distributions_of_a_graded_cohort_by_grade_in_clinical_order(graded_with
     for ax in fig.axes:  # categories are alphabetical; the order must be clinical
         assert _tick_texts(ax) == ["mild", "moderate", "critical"]
     labels = {ax.get_ylabel() for ax in fig.axes}
-    assert labels == {"mean gradient [mmHg]", "Doppler peak jet velocity [m/s]",
+    assert labels == {"catheter mean gradient [mmHg]", "Doppler peak jet velocity [m/s]",
                       "stroke volume [mL]", "cardiac output [L/min]"}
 
 
 def test_distributions_of_a_sweep_by_area_with_readable_ticks(sweep):
     fig = plots.distributions(sweep)
     assert "by aortic valve area [cm²]" in fig.get_suptitle()
+    assert "n=20 each" in fig.get_suptitle()  # 17 boxes: n in the title, not under each
     fig.draw_without_rendering()  # lays the figure out as saving it does
     for ax in fig.axes:
         assert _tick_texts(ax) == [f"{a:g}" for a in SWEEP_AREAS]
@@ -394,8 +396,8 @@ def test_sobol_bars_readable_and_sorted_by_total_index():
                        valve_model="M3")
     fig = plots.sobol_bars(indices)
     gradient, velocity = fig.axes[:2]
-    assert gradient.get_title() == "mean gradient [mmHg]"
-    assert velocity.get_title() == "Doppler peak jet velocity [m/s]"
+    assert gradient.get_title() == "catheter mean gradient"  # an index has no unit
+    assert velocity.get_title() == "Doppler peak jet velocity"
 
     def name(code):
         return f"{PARAMETERS[code].description} ({code})"
@@ -416,3 +418,25 @@ def test_sobol_bars_take_the_tables_labels_and_old_tables():
     fig = plots.sobol_bars(old)
     assert "not_a_parameter" in _yticks(fig.axes[0])
     assert "N=" not in _caption(fig)
+
+
+def test_distributions_colour_grades_in_order_and_say_n_and_the_bands(graded_with_gap):
+    fig = plots.distributions(graded_with_gap)
+    ax = fig.axes[0]
+    ticks = [t.get_text() for t in ax.get_xticklabels()]
+    ok = graded_with_gap[graded_with_gap.status == "ok"]
+    counts = ok.grade.astype(str).value_counts()
+    assert ticks[0] == f"mild\n1.5-2 cm²\nn={counts['mild']}"
+    assert all("\nn=" in t for t in ticks) and "cm²" in ticks[-1]
+    faces = [p.get_facecolor() for p in ax.patches if p.get_gid() == "box"]
+    luminance = [0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2] for c in faces]
+    assert luminance == sorted(luminance, reverse=True)  # mild lightest, critical darkest
+    assert ax.get_ylabel() == "catheter mean gradient [mmHg]"
+    levels = {round(line.get_ydata()[0], 6) for a in fig.axes[:2] for line in a.lines
+              if line.get_gid() == "threshold"}
+    assert levels == {20.0, 40.0, 3.0, 4.0}
+
+
+def test_a_sweep_s_area_ticks_are_not_rotated(sweep):
+    ax = plots.distributions(sweep).axes[0]
+    assert {t.get_rotation() for t in ax.get_xticklabels()} == {0.0}
