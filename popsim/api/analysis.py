@@ -237,8 +237,11 @@ def waveform_figure(valve: str, case: int, member: str | None):
     """The last beat's PV loop and waveforms of the paper's case, or of a cohort member."""
     from popsim.plots import figures as plots
     if member is not None:
-        from popsim.virtual_cohort.saved_member import simulate_member_row
-        result, title = simulate_member_row(member, waveform=True), f"cohort member {member}"
+        from popsim.virtual_cohort.saved_member import read_member, simulate_member_row
+        row, _ = read_member(member)
+        result = simulate_member_row(member, waveform=True)
+        title = (f"member {row['member_id']}, {row['grade']}, {row['valve_model']}, aortic "
+                 f"valve area {row['area_cm2']:.2f} cm²")
     else:
         from popsim.patient.simulate import simulate as run
         result = run(valve=valve, case=case, waveform=True)

@@ -157,3 +157,10 @@ def test_bench_from_python_reports_and_writes_json_only_when_asked(monkeypatch, 
     with pytest.raises(InputError) as refused:
         popsim.bench(out=out)
     assert refused.value.field == "out"
+
+
+def test_a_member_s_waveforms_are_titled_by_the_member_not_the_file(severe):
+    frame, out = severe
+    title = popsim.plot("waveforms", member=f"{out}:2").get_suptitle()
+    assert f"member 2, severe, M1, aortic valve area {frame.area_cm2[2]:.2f} cm²" in title
+    assert str(out) not in title
