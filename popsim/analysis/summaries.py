@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -24,18 +23,20 @@ QUANTITIES = ("ao_mean_gradient_mmhg", "doppler_mean_gradient_mmhg", "ao_peak_gr
 SHARES = (("grades_disagree", "grades disagree"), ("flow_gradient_class", "class"))
 
 
-def read_results(path: str | Path, columns: list[str] | None = None,
+def read_results(path, columns: list[str] | None = None,
                  field: str = "results") -> pd.DataFrame:
-    """A popsim results table (popsim.io.read.read: ordered categories, units in attrs); a
-    clear error, naming the argument ``field``, for a missing, unreadable or empty file or a
-    missing column."""
-    frame = read(path, field)
+    """A popsim results table, given as a path (popsim.io.read.read: ordered categories, units
+    in attrs) or as a DataFrame; a clear error, naming the argument ``field``, for a missing,
+    unreadable or empty table or a missing column."""
+    given = isinstance(path, pd.DataFrame)
+    frame = path if given else read(path, field)
+    where = None if given else str(path)
     if frame.empty:
-        raise InputError(field, "a table with at least one row", str(path))
+        raise InputError(field, "a table with at least one row", where)
     for column in columns or ():
         if column not in frame.columns:
             raise InputError(field, f"a popsim results table (column {column} is missing)",
-                             str(path))
+                             where)
     return frame
 
 

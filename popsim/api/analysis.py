@@ -19,6 +19,7 @@ from typing import Callable
 
 import pandas as pd
 
+from popsim.analysis.summaries import read_results
 from popsim.api.schedule import say
 from popsim.errors import InputError
 from popsim.model.defaults import DEFAULT_VALVE, PLOT_KINDS
@@ -32,19 +33,6 @@ PLOT_COLUMNS = {
     "trial": ["status"], "before-after": ["status"],
     "sobol": ["output", "parameter", "S1", "ST"],
 }
-
-
-def results_frame(results, columns: list[str], field: str = "results") -> pd.DataFrame:
-    """A results table given as a path (read, checked for ``columns``) or as a DataFrame."""
-    from popsim.analysis.summaries import read_results
-    if isinstance(results, pd.DataFrame):
-        if results.empty:
-            raise InputError(field, "a table with at least one row")
-        for column in columns:
-            if column not in results.columns:
-                raise InputError(field, f"a popsim results table (column {column} is missing)")
-        return results
-    return read_results(results, columns, field=field)
 
 
 def input_paths(*inputs) -> tuple[Path, ...]:
@@ -64,7 +52,7 @@ def analyze(results, by: str | None = None, *, out: str | Path | None = None,
 
     if out is not None:
         out = check_table_target(out, input_paths(results), overwrite)
-    frame = results_frame(results, ["status"])
+    frame = read_results(results, ["status"])
     if is_trial_table(frame):
         from popsim.prosthesis.report import describe_trial, format_trial
         if by is not None:
@@ -205,7 +193,7 @@ def plot(kind: str, results=None, *, out: str | Path | None = None, overwrite: b
     elif results is None:
         raise InputError("results", f"a results table for {kind}")
     else:
-        figure = results_figure(kind, results_frame(results, PLOT_COLUMNS[kind]), color_by, by,
+        figure = results_figure(kind, read_results(results, PLOT_COLUMNS[kind]), color_by, by,
                                 xlim)
     if out is not None:
         with writing(out):

@@ -32,6 +32,7 @@ from popsim.api.arguments import (
     call_text, flag, integer, listed, path, path_or_none, real,
 )
 from popsim.errors import InputError
+from popsim.io.outputs import check_table_and_figure
 from popsim.model.defaults import (
     ACCEPT_SHARE, DEFAULT_VALVE, DEFINITION_ITERATIONS, DEFINITION_SEED, POSTERIOR_MEMBERS,
     POSTERIOR_STEPS, POSTERIOR_WALKERS,
@@ -46,21 +47,6 @@ __all__ = ["DefinitionCalibration", "PatientCalibration", "PopulationCalibration
            "calibrate_definition", "calibrate_patient", "calibrate_population",
            "whatif"]
 
-
-
-def _check_outputs(out: Path | None, figure: Path | None, inputs: tuple,
-                   overwrite: bool) -> None:
-    """A calibration's Parquet table and figure, each where given (popsim.io.outputs)."""
-    from popsim.io.guard import check_parquet_target
-    from popsim.io.outputs import check_figure_target, check_table_and_figure
-    if out is not None and figure is not None:
-        check_table_and_figure(out, figure, inputs, overwrite)
-    elif out is not None:
-        from popsim.io.guard import check_not_an_input
-        check_not_an_input(out, inputs)
-        check_parquet_target(out, overwrite=overwrite)
-    elif figure is not None:
-        check_figure_target(figure, inputs, overwrite)
 
 
 def _frame_of(table, out: Path | None) -> pd.DataFrame:
@@ -118,7 +104,7 @@ def calibrate_population(results, targets=None, *, out=None, figure=None,
     out = path_or_none(out, "out", "a path ending in .parquet")
     figure = path_or_none(figure, "figure", "a path ending in .png, .svg or .pdf")
     overwrite = flag(overwrite, "overwrite")
-    _check_outputs(out, figure, () if given else (results,), overwrite)
+    check_table_and_figure(out, figure, () if given else (results,), overwrite)
     target_sets = [load_targets(t) for t in chosen]
     if given:
         frame, table = results, _arrow_of(results)
@@ -258,7 +244,7 @@ def calibrate_patient(patient, *, valve: str = DEFAULT_VALVE, spec=None,
     figure = path_or_none(figure, "figure", "a path ending in .png, .svg or .pdf")
     progress, overwrite = flag(progress, "progress"), flag(overwrite, "overwrite")
     inputs = (patient,) if isinstance(patient, (str, Path)) else ()
-    _check_outputs(out, figure, inputs, overwrite)
+    check_table_and_figure(out, figure, inputs, overwrite)
     members = integer(members, "members", 1)
     valve = valve_model(valve).name
     model = PatientModel(parse_patient(_patient_text(patient)), valve, load_spec(spec))
@@ -317,7 +303,7 @@ def whatif(posterior, *, areas=None, heart_rate: float | None = None,
     quantity the median and 90% interval over the members (weighted where the table is) and
     the members that ran; written to ``out`` (.parquet or .csv) where given (``command``: what
     its lock records)."""
-    from popsim.api.analysis import results_frame
+    from popsim.analysis.summaries import read_results
     from popsim.calibration.whatif import (
         CONTRACTILITY_RANGE, HEART_RATE_RANGE, Scenario, predict,
     )
@@ -340,7 +326,7 @@ def whatif(posterior, *, areas=None, heart_rate: float | None = None,
         scenarios.append(Scenario(heart_rate_bpm=heart_rate, contractility=contractility))
     for scenario in scenarios:
         scenario.check()
-    predictions = predict(results_frame(posterior, ["status"], field="posterior"), scenarios)
+    predictions = predict(read_results(posterior, ["status"], field="posterior"), scenarios)
     if out is not None:
         from popsim.io.outputs import write_result_table
         write_result_table(predictions, out, command or call_text(

@@ -133,7 +133,7 @@ class TrialRun(Executor):
         if not self.prostheses and not self.catalogues:
             raise InputError("prostheses", "given at least once (" + ", ".join(
                 shipped_catalogues()) + " or a catalogue file)")
-        out = check_run_output(self.out if self.out is not None else "")
+        out = check_run_output(self.out)
         self.check("cpu")
         request = load_trial_request(self.cohort, list(self.prostheses), self.seed,
                                      CHUNK_SIZE if self.chunk_size is None else self.chunk_size,

@@ -89,8 +89,10 @@ class Executor:
             yield client
 
 
-def check_run_output(out: Path) -> Path:
-    """A cohort's or sweep's output: a .parquet path (a file, or a Dask run's dataset)."""
+def check_run_output(out: Path | None) -> Path:
+    """A run's output: a .parquet path (a file, or a Dask run's dataset)."""
+    if out is None:
+        raise InputError("out", "a path ending in .parquet")
     out = Path(out)
     if out.suffix != ".parquet":
         raise InputError("out", "a path ending in .parquet (for CSV, popsim export converts "
@@ -204,8 +206,6 @@ class CohortRun(Executor):
         """Check the output and the executor, then the request, each once, and run it into
         ``out`` (run_request), its stages shown on standard error unless ``quiet``. Returns
         ``out``."""
-        if self.out is None:
-            raise InputError("out", "a path ending in .parquet")
         out = check_run_output(self.out)
         self.check(self.device)
         request = self.request()

@@ -76,11 +76,14 @@ def check_figure_target(figure: Path, inputs: tuple[Path, ...] = (), overwrite: 
     return figure
 
 
-def check_table_and_figure(out: Path, figure: Path, inputs: tuple[Path, ...],
+def check_table_and_figure(out: Path | None, figure: Path | None, inputs: tuple[Path, ...],
                            overwrite: bool) -> None:
-    """A calibration's Parquet table and figure: neither an input, nor an existing result
-    unless ``overwrite``."""
-    check_not_an_input(out, inputs)
-    check_not_an_input(figure, inputs, "figure")
-    check_parquet_target(out, overwrite=overwrite)
-    check_output_path(figure, "figure", FIGURE_FORMATS, overwrite=overwrite)
+    """A calibration's Parquet table and figure, each where given: neither an input, nor an
+    existing result unless ``overwrite``."""
+    for path, field in ((out, "out"), (figure, "figure")):
+        if path is not None:
+            check_not_an_input(path, inputs, field)
+    if out is not None:
+        check_parquet_target(out, overwrite=overwrite)
+    if figure is not None:
+        check_output_path(figure, "figure", FIGURE_FORMATS, overwrite=overwrite)
